@@ -1,0 +1,54 @@
+# granjet: discrete-element engine for granular jet impact (see README.md).
+cmake_minimum_required(VERSION 3.20)
+project(granjet VERSION 0.1.0 LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(GRANJET_NATIVE "Compile for this machine's SIMD (-march=native)" ON)
+option(GRANJET_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(GRANJET_BUILD_BENCH "Build the Google Benchmark programs" ON)
+
+find_package(OpenMP REQUIRED)
+find_package(xsimd REQUIRED)
+find_package(Eigen3 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(CLI11 REQUIRED)
+find_package(toml11 REQUIRED)
+
+# Determinism (DESIGN.md): scalar and SIMD paths must agree bitwise, so the
+# compiler may not contract a*b+c into an FMA behind our back.
+add_compile_options(-ffp-contract=off -fno-fast-math -Wall -Wextra)
+if(GRANJET_NATIVE)
+  add_compile_options(-march=native)
+endif()
+
+add_library(granjet_kernels INTERFACE)
+target_include_directories(granjet_kernels INTERFACE ${PROJECT_SOURCE_DIR})
+target_link_libraries(granjet_kernels INTERFACE xsimd)
+
+file(GLOB GRANJET_ENGINE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/engine/*.cpp)
+add_library(granjet_engine STATIC ${GRANJET_ENGINE_SOURCES})
+target_include_directories(granjet_engine PUBLIC ${PROJECT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
+target_compile_definitions(granjet_engine PUBLIC GRANJET_VERSION="${PROJECT_VERSION}")
+target_link_libraries(granjet_engine PUBLIC granjet_kernels OpenMP::OpenMP_CXX
+  Eigen3::Eigen toml11::toml11 ${HDF5_C_LIBRARIES})
+
+add_executable(granjet apps/granjet.cpp)
+target_link_libraries(granjet PRIVATE granjet_engine CLI11::CLI11)
+install(TARGETS granjet RUNTIME DESTINATION bin)
+install(PROGRAMS apps/granjet_plot.py DESTINATION share/granjet)
+
+if(GRANJET_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GRANJET_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,12 @@
+# One GoogleTest binary for the unit, physics and analysis tests; the
+# end-to-end tests run the real `granjet` binary from inside it.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+file(GLOB_RECURSE GRANJET_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+add_executable(granjet_tests ${GRANJET_TEST_SOURCES})
+target_link_libraries(granjet_tests PRIVATE granjet_engine GTest::gtest GTest::gtest_main)
+target_compile_definitions(granjet_tests PRIVATE
+  GRANJET_BINARY="$<TARGET_FILE:granjet>"
+  GRANJET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(granjet_tests granjet)
+gtest_discover_tests(granjet_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
