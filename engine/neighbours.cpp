@@ -1,0 +1,256 @@
+// Cell grid and pair list (DESIGN.md step 1). The grid is a hash of occupied
+// Morton cells, so an open, growing domain costs only what is occupied.
+#include "engine/neighbours.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "engine/errors.hpp"
+#include "kernels/morton.hpp"
+
+namespace granjet {
+namespace {
+
+constexpr std::uint64_t kEmpty = std::numeric_limits<std::uint64_t>::max();
+
+inline std::uint64_t mix(std::uint64_t k) {
+  k ^= k >> 33;
+  k *= 0xff51afd7ed558ccdULL;
+  k ^= k >> 33;
+  return k;
+}
+
+std::size_t table_size_for(std::size_t n) {
+  std::size_t s = 16;
+  while (s < 2 * n) s <<= 1;
+  return s;
+}
+
+}  // namespace
+
+bool Neighbours::needs_rebuild(const ParticleStore& ps) const {
+  const double lim2 = 0.25 * skin_ * skin_;
+  const std::size_t n = ps.size();
+  const double *x = ps.x.data(), *y = ps.y.data(), *z = ps.z.data();
+  const double *xr = ps.x_ref.data(), *yr = ps.y_ref.data(), *zr = ps.z_ref.data();
+  const std::uint8_t* alive = ps.alive.data();
+  int moved = 0;
+#pragma omp parallel for schedule(static) reduction(| : moved)
+  for (std::size_t s = 0; s < n; ++s) {
+    const double dx = x[s] - xr[s], dy = y[s] - yr[s], dz = z[s] - zr[s];
+    moved |= (alive[s] && dx * dx + dy * dy + dz * dz > lim2) ? 1 : 0;
+  }
+  return moved != 0;
+}
+
+void Neighbours::rebuild(ParticleStore& ps, PairList& pl) {
+  // Keep the surviving contacts' history, keyed by ids: slots change below.
+  hist_keys_.assign(table_size_for(pl.touching.size() + 1), kEmpty);
+  hist_vals_.resize(3 * hist_keys_.size());
+  const std::size_t hmask = hist_keys_.size() - 1;
+  for (std::uint32_t p : pl.touching) {
+    if (!pl.live[p]) continue;
+    if (pl.dtx[p] == 0.0 && pl.dty[p] == 0.0 && pl.dtz[p] == 0.0) continue;
+    const std::uint64_t key = std::uint64_t(ps.id[pl.i[p]]) << 32 | ps.id[pl.j[p]];
+    std::size_t h = mix(key) & hmask;
+    while (hist_keys_[h] != kEmpty) h = (h + 1) & hmask;
+    hist_keys_[h] = key;
+    hist_vals_[3 * h] = pl.dtx[p];
+    hist_vals_[3 * h + 1] = pl.dty[p];
+    hist_vals_[3 * h + 2] = pl.dtz[p];
+  }
+
+  sort_and_bin(ps);
+  build_pairs(ps, pl);
+
+  for (std::size_t p = 0; p < pl.size(); ++p) {
+    const std::uint64_t key = std::uint64_t(ps.id[pl.i[p]]) << 32 | ps.id[pl.j[p]];
+    std::size_t h = mix(key) & hmask;
+    double hx = 0, hy = 0, hz = 0;
+    while (hist_keys_[h] != kEmpty) {
+      if (hist_keys_[h] == key) {
+        hx = hist_vals_[3 * h];
+        hy = hist_vals_[3 * h + 1];
+        hz = hist_vals_[3 * h + 2];
+        break;
+      }
+      h = (h + 1) & hmask;
+    }
+    pl.dtx[p] = hx;
+    pl.dty[p] = hy;
+    pl.dtz[p] = hz;
+  }
+
+  const std::size_t n = ps.size();
+  std::copy(ps.x.data(), ps.x.data() + n, ps.x_ref.data());
+  std::copy(ps.y.data(), ps.y.data() + n, ps.y_ref.data());
+  std::copy(ps.z.data(), ps.z.data() + n, ps.z_ref.data());
+  ++rebuilds_;
+}
+
+void Neighbours::sort_and_bin(ParticleStore& ps) {
+  const double cell = d_ + skin_;
+  const std::size_t n = ps.size();
+  double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+                  std::numeric_limits<double>::infinity()};
+  double hi[3] = {-lo[0], -lo[1], -lo[2]};
+  const double* xyz[3] = {ps.x.data(), ps.y.data(), ps.z.data()};
+  for (std::size_t s = 0; s < n; ++s) {
+    if (!ps.alive[s]) continue;
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], xyz[a][s]);
+      hi[a] = std::max(hi[a], xyz[a][s]);
+    }
+  }
+  for (int a = 0; a < 3; ++a) {
+    if (!(hi[a] >= lo[a])) lo[a] = hi[a] = 0.0;  // nothing alive
+    origin_[a] = lo[a] - cell;                     // one empty cell of margin each side
+    const double extent = (hi[a] - origin_[a]) / cell + 2.0;
+    if (!(extent < double(1u << 21)))
+      throw RunFailure("the occupied region is too large for the cell grid (" + std::to_string(extent) +
+                       " cells along one axis; at most 2^21)");
+    dims_[a] = std::uint32_t(extent);
+  }
+
+  items_.clear();
+  for (std::size_t s = 0; s < n; ++s) {
+    if (!ps.alive[s]) continue;
+    std::uint32_t c[3];
+    for (int a = 0; a < 3; ++a) c[a] = std::uint32_t((xyz[a][s] - origin_[a]) / cell);
+    items_.push_back({kernels::morton3(c[0], c[1], c[2]), ps.id[s], std::uint32_t(s)});
+  }
+  // Stable by (Morton code, id): ties broken by id, so the order never
+  // depends on the previous one.
+  std::sort(items_.begin(), items_.end(), [](const Item& a, const Item& b) {
+    return a.key != b.key ? a.key < b.key : a.id < b.id;
+  });
+
+  // Grain permutation (dead grains dropped) and the new slot of every item.
+  order_.clear();
+  for (auto& it : items_) {
+    if (it.slot < ps.n_wall) continue;
+    order_.push_back(it.slot - std::uint32_t(ps.n_wall));
+    it.slot = std::uint32_t(ps.n_wall + order_.size() - 1);
+  }
+  ps.permute_grains(order_);
+
+  // Cells = runs of equal keys.
+  cell_slots_.resize(items_.size());
+  cell_start_.clear();
+  cell_key_.clear();
+  cell_cx_.clear();
+  cell_cy_.clear();
+  cell_cz_.clear();
+  for (std::size_t k = 0; k < items_.size(); ++k) {
+    cell_slots_[k] = items_[k].slot;
+    if (k == 0 || items_[k].key != items_[k - 1].key) {
+      cell_start_.push_back(std::uint32_t(k));
+      cell_key_.push_back(items_[k].key);
+      const std::uint32_t s = items_[k].slot;
+      cell_cx_.push_back(std::uint32_t((ps.x[s] - origin_[0]) / cell));
+      cell_cy_.push_back(std::uint32_t((ps.y[s] - origin_[1]) / cell));
+      cell_cz_.push_back(std::uint32_t((ps.z[s] - origin_[2]) / cell));
+    }
+  }
+  cell_start_.push_back(std::uint32_t(items_.size()));
+  n_cells_ = std::int64_t(cell_key_.size());
+
+  hash_keys_.assign(table_size_for(cell_key_.size()), kEmpty);
+  hash_vals_.resize(hash_keys_.size());
+  const std::size_t mask = hash_keys_.size() - 1;
+  for (std::size_t c = 0; c < cell_key_.size(); ++c) {
+    std::size_t h = mix(cell_key_[c]) & mask;
+    while (hash_keys_[h] != kEmpty) h = (h + 1) & mask;
+    hash_keys_[h] = cell_key_[c];
+    hash_vals_[h] = std::uint32_t(c);
+  }
+}
+
+std::uint32_t Neighbours::find_cell(std::uint64_t key) const {
+  const std::size_t mask = hash_keys_.size() - 1;
+  std::size_t h = mix(key) & mask;
+  while (hash_keys_[h] != kEmpty) {
+    if (hash_keys_[h] == key) return hash_vals_[h];
+    h = (h + 1) & mask;
+  }
+  return std::numeric_limits<std::uint32_t>::max();
+}
+
+void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl) {
+  const double rc = d_ + skin_, rc2 = rc * rc;
+  const double *x = ps.x.data(), *y = ps.y.data(), *z = ps.z.data();
+  const std::uint32_t n_wall = std::uint32_t(ps.n_wall);
+  pl.i.clear();
+  pl.j.clear();
+  auto consider = [&](std::uint32_t a, std::uint32_t b) {
+    if (a < n_wall && b < n_wall) return;  // wall-wall: bonds only (SPEC §5)
+    const double dx = x[a] - x[b], dy = y[a] - y[b], dz = z[a] - z[b];
+    if (dx * dx + dy * dy + dz * dz >= rc2) return;
+    if (ps.id[a] < ps.id[b]) {
+      pl.i.push_back(a);
+      pl.j.push_back(b);
+    } else {
+      pl.i.push_back(b);
+      pl.j.push_back(a);
+    }
+  };
+  // Half shell: the 13 forward neighbours of each cell plus the cell itself.
+  static constexpr int kForward[13][3] = {{1, 0, 0},  {-1, 1, 0}, {0, 1, 0},  {1, 1, 0},  {-1, -1, 1},
+                                          {0, -1, 1}, {1, -1, 1}, {-1, 0, 1}, {0, 0, 1},  {1, 0, 1},
+                                          {-1, 1, 1}, {0, 1, 1},  {1, 1, 1}};
+  const std::size_t nc = cell_key_.size();
+  for (std::size_t c = 0; c < nc; ++c) {
+    const std::uint32_t b0 = cell_start_[c], b1 = cell_start_[c + 1];
+    for (std::uint32_t u = b0; u < b1; ++u)
+      for (std::uint32_t v = u + 1; v < b1; ++v) consider(cell_slots_[u], cell_slots_[v]);
+    for (const auto& o : kForward) {
+      const std::int64_t cx = std::int64_t(cell_cx_[c]) + o[0], cy = std::int64_t(cell_cy_[c]) + o[1],
+                         cz = std::int64_t(cell_cz_[c]) + o[2];
+      if (cx < 0 || cy < 0 || cz < 0) continue;
+      const std::uint32_t other = find_cell(kernels::morton3(std::uint32_t(cx), std::uint32_t(cy), std::uint32_t(cz)));
+      if (other == std::numeric_limits<std::uint32_t>::max()) continue;
+      const std::uint32_t e0 = cell_start_[other], e1 = cell_start_[other + 1];
+      for (std::uint32_t u = b0; u < b1; ++u)
+        for (std::uint32_t v = e0; v < e1; ++v) consider(cell_slots_[u], cell_slots_[v]);
+    }
+  }
+
+  const std::size_t np = pl.i.size();
+  for (auto* v : {&pl.dtx, &pl.dty, &pl.dtz, &pl.fx, &pl.fy, &pl.fz, &pl.tx, &pl.ty, &pl.tz}) v->assign(np, 0.0);
+  pl.live.assign(np, 1);
+  pl.touch.assign(np, 0);
+  pl.touching.clear();
+
+  // Incidence CSR, each slot's entries ordered by partner id.
+  const std::size_t n = ps.size();
+  pl.inc_start.assign(n + 1, 0);
+  for (std::size_t p = 0; p < np; ++p) {
+    ++pl.inc_start[pl.i[p] + 1];
+    ++pl.inc_start[pl.j[p] + 1];
+  }
+  for (std::size_t s = 0; s < n; ++s) pl.inc_start[s + 1] += pl.inc_start[s];
+  pl.inc.resize(2 * np);
+  order_.assign(pl.inc_start.begin(), pl.inc_start.end() - 1);  // fill cursors
+  for (std::size_t p = 0; p < np; ++p) {
+    pl.inc[order_[pl.i[p]]++] = std::uint32_t(p) << 1;
+    pl.inc[order_[pl.j[p]]++] = std::uint32_t(p) << 1 | 1u;
+  }
+  auto partner_id = [&](std::uint32_t e) { return ps.id[(e & 1u) ? pl.i[e >> 1] : pl.j[e >> 1]]; };
+  for (std::size_t s = 0; s < n; ++s) {
+    std::uint32_t* b = pl.inc.data() + pl.inc_start[s];
+    std::uint32_t* e = pl.inc.data() + pl.inc_start[s + 1];
+    for (std::uint32_t* a = b + 1; a < e; ++a) {  // insertion sort: a handful of entries
+      const std::uint32_t v = *a;
+      const auto key = partner_id(v);
+      std::uint32_t* c = a;
+      while (c > b && partner_id(c[-1]) > key) {
+        *c = c[-1];
+        --c;
+      }
+      *c = v;
+    }
+  }
+}
+
+}  // namespace granjet

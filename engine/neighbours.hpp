@@ -1,0 +1,74 @@
+// Morton-sorted cell grid over the occupied region and the pair list with a
+// skin (DESIGN.md step 1); contact history is carried across rebuilds by the
+// grains' ids.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "engine/particles.hpp"
+
+namespace granjet {
+
+/// Candidate pairs within d + skin, each stored canonically (i the smaller
+/// id), in an order fixed by the Morton cells, never by the thread count.
+struct PairList {
+  std::vector<std::uint32_t> i, j;           // slots
+  std::vector<double> dtx, dty, dtz;         // tangential history delta_t (SPEC §3)
+  std::vector<std::uint8_t> live;            // 0 once a partner has been removed
+  std::vector<std::uint8_t> touch;           // r_ij < d at this step
+  std::vector<double> fx, fy, fz;            // force on i at this step (valid where touch)
+  std::vector<double> tx, ty, tz;            // torque on i and on j
+  std::vector<std::uint32_t> touching;       // touching pair indices, ascending
+  // Incidences of each slot, ordered by partner id: the fixed-order gather.
+  // Entry = pair index << 1 | (slot is j).
+  std::vector<std::uint32_t> inc_start, inc;
+
+  std::size_t size() const { return i.size(); }
+};
+
+/// Builds and rebuilds the pair list. Owns every scratch buffer so that a
+/// rebuild allocates nothing once the buffers have grown.
+class Neighbours {
+ public:
+  Neighbours(double diameter, double skin) : d_(diameter), skin_(skin) {}
+
+  /// Removes dead grains, sorts grains stably by (Morton code of their cell,
+  /// id), rebuilds the grid over the occupied box and the pair list, carries
+  /// history by ids and resets the reference positions.
+  void rebuild(ParticleStore& ps, PairList& pl);
+
+  /// True when any live particle moved more than skin/2 since the last rebuild.
+  bool needs_rebuild(const ParticleStore& ps) const;
+
+  std::int64_t rebuilds() const { return rebuilds_; }
+  std::int64_t cells() const { return n_cells_; }
+  double skin() const { return skin_; }
+
+ private:
+  void sort_and_bin(ParticleStore& ps);
+  void build_pairs(const ParticleStore& ps, PairList& pl);
+  std::uint32_t find_cell(std::uint64_t key) const;
+
+  double d_, skin_;
+  std::int64_t rebuilds_ = 0, n_cells_ = 0;
+  double origin_[3] = {0, 0, 0};
+  std::uint32_t dims_[3] = {0, 0, 0};
+  struct Item {
+    std::uint64_t key;
+    std::uint32_t id, slot;
+  };
+  std::vector<Item> items_;
+  std::vector<std::uint32_t> order_;
+  std::vector<std::uint32_t> cell_slots_, cell_start_;
+  std::vector<std::uint64_t> cell_key_;
+  std::vector<std::uint32_t> cell_cx_, cell_cy_, cell_cz_;
+  std::vector<std::uint64_t> hash_keys_;
+  std::vector<std::uint32_t> hash_vals_;
+  // History carried across a rebuild, keyed by (id_i << 32 | id_j).
+  std::vector<std::uint64_t> hist_keys_;
+  std::vector<double> hist_vals_;
+  PairList next_;
+};
+
+}  // namespace granjet

@@ -1,0 +1,54 @@
+// SoA particle store (DESIGN.md: particle store).
+#include "engine/particles.hpp"
+
+#include <algorithm>
+
+namespace granjet {
+
+void StaggeredArray::resize(std::size_t n) {
+  size_ = n;
+  buf_.resize(offset_ + n + 8, 0.0);
+}
+
+ParticleStore::ParticleStore() {
+  unsigned k = 0;
+  for_each_double_field([&](StaggeredArray& a) { a = StaggeredArray(k++ * 5); });
+}
+
+const std::vector<const char*>& ParticleStore::double_field_names() {
+  static const std::vector<const char*> names = {
+      "x",        "y",        "z",        "vx",      "vy",      "vz",      "wx",      "wy",      "wz",
+      "fx",       "fy",       "fz",       "tx",      "ty",      "tz",      "vx_prev", "vy_prev", "vz_prev",
+      "ax_prev",  "ay_prev",  "az_prev",  "alx_prev", "aly_prev", "alz_prev", "x_ref", "y_ref",   "z_ref"};
+  return names;
+}
+
+void ParticleStore::resize(std::size_t n) {
+  for_each_double_field([&](StaggeredArray& a) { a.resize(n); });
+  id.resize(n);
+  alive.resize(n, 1);
+}
+
+void ParticleStore::permute_grains(std::span<const std::uint32_t> order) {
+  // Scratch buffers keep their capacity, so a rebuild allocates nothing once warm.
+  const std::size_t m = order.size();
+  scratch_.resize(m);
+  for_each_double_field([&](StaggeredArray& a) {
+    double* g = a.data() + n_wall;
+    for (std::size_t k = 0; k < m; ++k) scratch_[k] = g[order[k]];
+    for (std::size_t k = 0; k < m; ++k) g[k] = scratch_[k];
+    a.resize(n_wall + m);
+  });
+  scratch_id_.resize(m);
+  scratch_alive_.resize(m);
+  for (std::size_t k = 0; k < m; ++k) {
+    scratch_id_[k] = id[n_wall + order[k]];
+    scratch_alive_[k] = alive[n_wall + order[k]];
+  }
+  id.resize(n_wall + m);
+  alive.resize(n_wall + m);
+  std::copy(scratch_id_.begin(), scratch_id_.end(), id.begin() + n_wall);
+  std::copy(scratch_alive_.begin(), scratch_alive_.end(), alive.begin() + n_wall);
+}
+
+}  // namespace granjet

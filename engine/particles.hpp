@@ -1,0 +1,68 @@
+// Structure-of-arrays particle store with stable ids (DESIGN.md). Slots
+// [0, n_wall) hold the target's wall particles, which never move in memory;
+// slots [n_wall, size) hold grains, reordered in Morton order at rebuilds.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+namespace granjet {
+
+/// A double array whose start is staggered inside its 4 KiB page, so that
+/// SoA fields do not alias in the cache (MACHINE.md: 3-4x on a plain AB2 loop).
+class StaggeredArray {
+ public:
+  explicit StaggeredArray(unsigned stagger_index = 0) : offset_(8 * (stagger_index % 64) + 8) {}
+  void resize(std::size_t n);
+  std::size_t size() const { return size_; }
+  double* data() { return buf_.data() + offset_; }
+  const double* data() const { return buf_.data() + offset_; }
+  double& operator[](std::size_t i) { return data()[i]; }
+  double operator[](std::size_t i) const { return data()[i]; }
+
+ private:
+  std::size_t offset_;
+  std::size_t size_ = 0;
+  std::vector<double> buf_;
+};
+
+struct ParticleStore {
+  ParticleStore();
+  // Per-particle fields; for_each_double_field lists them once so permute,
+  // checkpoint and output cannot forget one.
+  StaggeredArray x, y, z, vx, vy, vz, wx, wy, wz;
+  StaggeredArray fx, fy, fz, tx, ty, tz;                   // force and torque of this step
+  StaggeredArray vx_prev, vy_prev, vz_prev;                // AB2 history (SPEC §4)
+  StaggeredArray ax_prev, ay_prev, az_prev;
+  StaggeredArray alx_prev, aly_prev, alz_prev;
+  StaggeredArray x_ref, y_ref, z_ref;                      // positions at the last rebuild
+  std::vector<std::uint32_t> id;
+  std::vector<std::uint8_t> alive;                          // 0 once a grain is removed
+  std::size_t n_wall = 0;
+
+  std::size_t size() const { return id.size(); }
+  std::size_t n_grain_slots() const { return size() - n_wall; }
+  void resize(std::size_t n);
+
+  template <class F> void for_each_double_field(F&& f) {
+    StaggeredArray* all[] = {&x,       &y,       &z,       &vx,       &vy,       &vz,       &wx,
+                             &wy,      &wz,      &fx,      &fy,       &fz,       &tx,       &ty,
+                             &tz,      &vx_prev, &vy_prev, &vz_prev,  &ax_prev,  &ay_prev,  &az_prev,
+                             &alx_prev, &aly_prev, &alz_prev, &x_ref,  &y_ref,    &z_ref};
+    for (auto* a : all) f(*a);
+  }
+  /// Names of the fields a checkpoint stores, in for_each_double_field order.
+  static const std::vector<const char*>& double_field_names();
+
+  /// Applies a permutation of grain slots: new slot n_wall + k takes old
+  /// slot order[k]; order may be shorter than n_grain_slots() (compaction).
+  void permute_grains(std::span<const std::uint32_t> order);
+
+ private:
+  std::vector<double> scratch_;
+  std::vector<std::uint32_t> scratch_id_;
+  std::vector<std::uint8_t> scratch_alive_;
+};
+
+}  // namespace granjet
