@@ -80,7 +80,11 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl) {
     pl.dtx[p] = hx;
     pl.dty[p] = hy;
     pl.dtz[p] = hz;
+    // Marked as touching so that the next contact pass erases the history if
+    // the pair has separated in the meantime.
+    pl.touch[p] = (hx != 0.0 || hy != 0.0 || hz != 0.0);
   }
+  pl.touching.reserve(pl.size());
 
   const std::size_t n = ps.size();
   std::copy(ps.x.data(), ps.x.data() + n, ps.x_ref.data());
@@ -221,9 +225,12 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl) {
   pl.live.assign(np, 1);
   pl.touch.assign(np, 0);
   pl.touching.clear();
+  build_incidences(ps, pl);
+}
 
+void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl) {
   // Incidence CSR, each slot's entries ordered by partner id.
-  const std::size_t n = ps.size();
+  const std::size_t n = ps.size(), np = pl.size();
   pl.inc_start.assign(n + 1, 0);
   for (std::size_t p = 0; p < np; ++p) {
     ++pl.inc_start[pl.i[p] + 1];

@@ -38,6 +38,9 @@ class Neighbours {
   /// history by ids and resets the reference positions.
   void rebuild(ParticleStore& ps, PairList& pl);
 
+  /// The incidence lists of pl over the slots of ps (also after a restore).
+  void build_incidences(const ParticleStore& ps, PairList& pl);
+
   /// True when any live particle moved more than skin/2 since the last rebuild.
   bool needs_rebuild(const ParticleStore& ps) const;
 
@@ -68,7 +71,6 @@ class Neighbours {
   // History carried across a rebuild, keyed by (id_i << 32 | id_j).
   std::vector<std::uint64_t> hist_keys_;
   std::vector<double> hist_vals_;
-  PairList next_;
 };
 
 }  // namespace granjet

@@ -1,0 +1,112 @@
+// The state and the step loop (DESIGN.md, data flow of one step). Owns all
+// OpenMP parallelism of a run.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "engine/config.hpp"
+#include "engine/derived.hpp"
+#include "engine/neighbours.hpp"
+#include "engine/particles.hpp"
+#include "engine/target.hpp"
+#include "kernels/bonds.hpp"
+#include "kernels/contact.hpp"
+
+namespace granjet {
+
+/// Grains to start from instead of a jet (--initial), ids kept.
+struct InitialGrains {
+  std::vector<std::uint32_t> id;
+  std::vector<std::array<double, 3>> x, v, w;
+  double t = 0;
+};
+
+/// One removed grain (SPEC §7): when, who, where, how fast.
+struct Removal {
+  double t;
+  std::uint32_t id;
+  std::array<double, 3> x, v;
+};
+
+enum class KernelPath { Scalar, Avx2, Avx512 };
+/// The kernel paths this build was compiled with, best first.
+std::vector<KernelPath> available_kernel_paths();
+const char* kernel_path_name(KernelPath k);
+/// Resolves run.kernel; throws BadInput naming run.kernel if unavailable.
+KernelPath resolve_kernel(KernelChoice choice);
+
+class Simulation {
+ public:
+  /// Builds the jet (or takes `initial`) and the target.
+  Simulation(const Config& cfg, const Derived& derived, const InitialGrains* initial = nullptr);
+
+  /// Called after the forces and before the AB2 update (step 5 of DESIGN.md),
+  /// when x, v and the pair forces are all at the same time level.
+  using Observer = std::function<void(const Simulation&)>;
+  void set_observer(Observer obs) { observer_ = std::move(obs); }
+
+  void step();
+
+  // State, read-only.
+  double time() const { return derived_.t_start + double(step_) * derived_.contact.dt; }
+  std::int64_t step_index() const { return step_; }        // steps since t_start
+  std::int64_t global_step() const { return step0_ + step_; }  // steps since t = 0
+  std::int64_t grains_in_run() const { return grains_alive_; }
+  std::int64_t grains_total() const { return grains_total_; }
+  const ParticleStore& particles() const { return ps_; }
+  const PairList& pairs() const { return pl_; }
+  const TargetLayout& target() const { return target_; }
+  const std::vector<Removal>& removals() const { return removals_; }
+  const Derived& derived() const { return derived_; }
+  const Config& config() const { return cfg_; }
+  const Neighbours& neighbours() const { return nb_; }
+  KernelPath kernel() const { return kernel_; }
+  bool done() const { return step_ >= derived_.steps || grains_alive_ == 0; }
+
+  // Observables at the current force time level (valid inside the observer).
+  std::int64_t contacts() const { return std::int64_t(pl_.touching.size()); }
+  /// z force the grains exert on the wall particles (sum over grain-wall contacts).
+  double target_force_z() const;
+  /// Kinetic energy of the grains, translational plus rotational.
+  double kinetic_energy() const;
+  /// Total z momentum of the grains in the run.
+  double grain_momentum_z() const;
+
+  // Mutable access for tests and checkpoints.
+  ParticleStore& particles_mut() { return ps_; }
+  PairList& pairs_mut() { return pl_; }
+  std::vector<Removal>& removals_mut() { return removals_; }
+  void restore_counters(std::int64_t step, bool first_step, std::int64_t grains_alive);
+  bool first_step_pending() const { return first_step_; }
+  /// Recomputes the incidence lists of the current pair list (after a restore).
+  void rebuild_incidences();
+
+ private:
+  void compute_contacts();
+  template <class T> void contact_range(std::size_t begin, std::size_t end);
+  void gather_forces();
+  void target_forces();
+  void integrate();
+  void remove_grains();
+
+  Config cfg_;
+  Derived derived_;
+  kernels::ContactParams cp_;
+  kernels::BondParams bp_;
+  KernelPath kernel_;
+  ParticleStore ps_;
+  PairList pl_;
+  Neighbours nb_;
+  TargetLayout target_;
+  std::vector<std::array<double, 3>> wall_r0_;
+  std::vector<Removal> removals_;
+  std::vector<std::uint32_t> chunk_count_;
+  Observer observer_;
+  std::int64_t step_ = 0, step0_ = 0;
+  std::int64_t grains_alive_ = 0, grains_total_ = 0;
+  bool first_step_ = true;
+};
+
+}  // namespace granjet
