@@ -52,11 +52,11 @@ inline PairForce<T> contact_force(const ContactParams& p, const PairState<T>& s,
   const T cap = T(p.mu) * abs_(fn);
   const auto slip = ft_mag > cap;
   // Only slipping lanes divide by |F~_t|; others divide by 1 so no lane makes a NaN.
-  const T scale = select(slip, cap / select(slip, ft_mag, T(1.0)), T(1.0));
+  const T scale = blend(slip, cap / blend(slip, ft_mag, T(1.0)), T(1.0));
   ft = scale * ft;
   const Vec3<T> reset = T(-1.0 / p.k_t) * (ft + T(p.eta_t) * v_t);  // Cundall-Strack spring reset
-  delta_t = {select(slip, reset.x, delta_t.x), select(slip, reset.y, delta_t.y),
-             select(slip, reset.z, delta_t.z)};
+  delta_t = {blend(slip, reset.x, delta_t.x), blend(slip, reset.y, delta_t.y),
+             blend(slip, reset.z, delta_t.z)};
 
   out.f = out.f + ft;
   out.torque = (-a) * cross(n, ft);

@@ -23,9 +23,9 @@ template <class A> xsimd::batch<double, A> sqrt_(const xsimd::batch<double, A>& 
 inline double abs_(double x) { return std::fabs(x); }
 template <class A> xsimd::batch<double, A> abs_(const xsimd::batch<double, A>& x) { return xsimd::abs(x); }
 
-inline double select(bool m, double a, double b) { return m ? a : b; }
+inline double blend(bool m, double a, double b) { return m ? a : b; }
 template <class A>
-xsimd::batch<double, A> select(const typename xsimd::batch<double, A>::batch_bool_type& m,
+xsimd::batch<double, A> blend(const typename xsimd::batch<double, A>::batch_bool_type& m,
                                const xsimd::batch<double, A>& a, const xsimd::batch<double, A>& b) {
   return xsimd::select(m, a, b);
 }

@@ -1,0 +1,711 @@
+// The run driver (SPEC §10, §11): results kept in memory are O(outputs), not
+// O(steps); every file is written under a temporary name and renamed.
+#include "engine/runner.hpp"
+
+#include <omp.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <numeric>
+#include <ostream>
+#include <sstream>
+
+#include "engine/analyser.hpp"
+#include "engine/ejecta.hpp"
+#include "engine/errors.hpp"
+#include "engine/io_hdf5.hpp"
+#include "engine/rheology.hpp"
+
+namespace granjet {
+namespace fs = std::filesystem;
+namespace {
+
+constexpr std::int64_t kSchemaVersion = 1;
+const char* kUnits = "reduced: grain diameter d = 1, grain mass m = 1, jet speed u0 = 1; time d/u0";
+
+volatile std::sig_atomic_t g_signal = 0;
+extern "C" void on_signal(int sig) { g_signal = sig; }
+
+struct TimeSeries {
+  std::vector<double> t, kinetic_energy, target_force_z, target_impulse_z, grain_momentum_z;
+  std::vector<std::int64_t> grains, contacts;
+};
+
+struct Snapshot {
+  double t = 0;
+  std::vector<std::int64_t> id, type;
+  std::vector<double> x, v, w;  // N x 3
+};
+
+/// Everything a run accumulates besides the simulation state.
+struct Accumulators {
+  TimeSeries ts;
+  std::vector<Snapshot> snapshots;
+  double impulse_z = 0, last_fz = 0;   // AB2-weighted impulse on the target
+  double removed_pz = 0;               // z momentum carried out by removed grains
+  std::size_t removals_seen = 0;
+  double sum_fz = 0;
+  std::int64_t fz_steps = 0;
+  double particle_steps = 0;
+};
+
+Snapshot take_snapshot(const Simulation& sim) {
+  const auto& ps = sim.particles();
+  std::vector<std::size_t> slots;
+  for (std::size_t s = 0; s < ps.size(); ++s)
+    if (ps.alive[s]) slots.push_back(s);
+  std::sort(slots.begin(), slots.end(), [&](std::size_t a, std::size_t b) { return ps.id[a] < ps.id[b]; });
+  Snapshot snap;
+  snap.t = sim.time();
+  for (std::size_t s : slots) {
+    snap.id.push_back(ps.id[s]);
+    snap.type.push_back(s < ps.n_wall ? 1 : 0);
+    for (double c : {ps.x[s], ps.y[s], ps.z[s]}) snap.x.push_back(c);
+    for (double c : {ps.vx[s], ps.vy[s], ps.vz[s]}) snap.v.push_back(c);
+    for (double c : {ps.wx[s], ps.wy[s], ps.wz[s]}) snap.w.push_back(c);
+  }
+  return snap;
+}
+
+void write_snapshot(h5::Node g, const Snapshot& s) {
+  const hsize_t n = s.id.size();
+  g.attr("t", s.t);
+  g.write("id", s.id, "1", "particle id (grains 0..N-1, wall particles after)");
+  g.write("type", s.type, "1", "0 grain, 1 wall particle");
+  g.write("x", s.x, "d", "position (N x 3)", {n, 3});
+  g.write("v", s.v, "u0", "velocity (N x 3)", {n, 3});
+  g.write("w", s.w, "u0/d", "angular velocity (N x 3)", {n, 3});
+}
+
+Snapshot read_snapshot(const h5::Node& g) {
+  Snapshot s;
+  s.t = g.has_attr("t") ? g.attr_double("t") : 0.0;
+  s.id = g.read_int("id");
+  s.type = g.read_int("type");
+  s.x = g.read_double("x");
+  s.v = g.read_double("v");
+  s.w = g.read_double("w");
+  return s;
+}
+
+AnalysisSetup analysis_setup(const Config& cfg, const Derived& d) {
+  AnalysisSetup a;
+  a.dz = d.dz;
+  a.dr = d.dr;
+  a.bins = int(cfg.analysis.bins);
+  a.blocks = int(cfg.analysis.blocks);
+  a.window_start = d.window_start;
+  a.window_end = d.window_end;
+  a.e_eff = d.contact.e_eff;
+  a.binning = cfg.analysis.contact_binning;
+  return a;
+}
+
+/// The touching grain-grain and grain-wall pairs with their forces, as the analyser reads them.
+struct ContactBuffer {
+  std::vector<std::uint32_t> i, j;
+  std::vector<double> fx, fy, fz;
+  std::vector<std::uint8_t> is_grain;
+};
+
+SampleView sample_view(const Simulation& sim, ContactBuffer& cb) {
+  const auto& ps = sim.particles();
+  const auto& pl = sim.pairs();
+  cb.is_grain.resize(ps.size());
+  for (std::size_t s = 0; s < ps.size(); ++s) cb.is_grain[s] = (s >= ps.n_wall && ps.alive[s]) ? 1 : 0;
+  cb.i.clear(), cb.j.clear(), cb.fx.clear(), cb.fy.clear(), cb.fz.clear();
+  for (std::uint32_t p : pl.touching) {
+    cb.i.push_back(pl.i[p]), cb.j.push_back(pl.j[p]);
+    cb.fx.push_back(pl.fx[p]), cb.fy.push_back(pl.fy[p]), cb.fz.push_back(pl.fz[p]);
+  }
+  SampleView v;
+  v.n_slots = ps.size();
+  v.x = ps.x.data(), v.y = ps.y.data(), v.z = ps.z.data();
+  v.vx = ps.vx.data(), v.vy = ps.vy.data(), v.vz = ps.vz.data();
+  v.is_grain = cb.is_grain.data();
+  v.n_contacts = cb.i.size();
+  v.pair_i = cb.i.data(), v.pair_j = cb.j.data();
+  v.fx = cb.fx.data(), v.fy = cb.fy.data(), v.fz = cb.fz.data();
+  return v;
+}
+
+std::string temp_name(const std::string& path) { return path + ".tmp-" + std::to_string(::getpid()); }
+
+void rename_into_place(const std::string& tmp, const std::string& path) {
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw std::runtime_error("cannot rename '" + tmp + "' to '" + path + "': " + ec.message());
+  }
+}
+
+void write_root_attrs(h5::Node& root, const Config& cfg, const std::string& status) {
+  root.attr("granjet_version", std::string(GRANJET_VERSION));
+  root.attr("schema_version", kSchemaVersion);
+  root.attr("units", std::string(kUnits));
+  root.attr("status", status);
+  root.attr("config_hash", config_hash(cfg));
+  root.attr("config", canonical_text(cfg));
+}
+
+void write_constants(h5::Node g, const Simulation& sim) {
+  const Derived& d = sim.derived();
+  g.attr("e", d.contact.e);
+  g.attr("t_c", d.contact.t_c);
+  g.attr("omega", d.contact.omega);
+  g.attr("dt", d.contact.dt);
+  g.attr("e_eff", d.contact.e_eff);
+  g.attr("R_tar", d.R_tar);
+  g.attr("R_jet", d.R_jet);
+  g.attr("R_out", d.R_out);
+  g.attr("z_min", d.z_min);
+  g.attr("t_start", d.t_start);
+  g.attr("t_max", d.t_max);
+  g.attr("steps", d.steps);
+  g.attr("t_front", d.t_front);
+  g.attr("z_top", d.jet.z_top);
+  g.attr("jet_layers", d.jet.layers);
+  g.attr("jet_sites", d.jet.sites);
+  g.attr("grains", sim.grains_total());
+  g.attr("wall_particles", std::int64_t(sim.target().r0.size()));
+  g.attr("bonds", std::int64_t(sim.target().bonds.size()));
+  g.attr("mass", 1.0);
+  g.attr("diameter", 1.0);
+  g.attr("moment_of_inertia", 0.1);
+  g.attr("kernel", std::string(kernel_path_name(sim.kernel())));
+}
+
+void write_timeseries(h5::Node g, const TimeSeries& ts) {
+  g.write("t", ts.t, "d/u0", "time of the sample (force time level of its step)");
+  g.write("grains", ts.grains, "1", "grains in the run");
+  g.write("kinetic_energy", ts.kinetic_energy, "m u0^2", "kinetic energy of the grains, translational plus rotational");
+  g.write("contacts", ts.contacts, "1", "touching grain-grain and grain-wall pairs");
+  g.write("target_force_z", ts.target_force_z, "m u0^2/d", "z force the grains exert on the wall particles");
+  g.write("target_impulse_z", ts.target_impulse_z, "m u0",
+          "z impulse delivered to the wall particles since the start (AB2-weighted sum of target_force_z dt)");
+  g.write("grain_momentum_z", ts.grain_momentum_z, "m u0",
+          "z momentum of the grains, those in the run plus those removed (at removal)");
+}
+
+void write_ejecta(h5::Node g, const std::vector<Removal>& removals, int psi_bins) {
+  std::vector<std::array<double, 3>> vs;
+  std::vector<double> t, x, v;
+  std::vector<std::int64_t> id;
+  for (const auto& r : removals) {
+    vs.push_back(r.v);
+    t.push_back(r.t);
+    id.push_back(r.id);
+    x.insert(x.end(), r.x.begin(), r.x.end());
+    v.insert(v.end(), r.v.begin(), r.v.end());
+  }
+  const auto st = ejecta_stats(vs, psi_bins);
+  g.write("psi_edges", st.edges, "degree", "edges of the ejecta-angle bins");
+  g.write("psi_counts", st.counts, "1", "removed grains per ejecta-angle bin");
+  g.attr("psi_mean", st.mean);
+  g.attr("psi_std", st.std);
+  g.attr("removed", st.n);
+  auto r = g.group("removed");
+  const hsize_t n = removals.size();
+  r.write("t", t, "d/u0", "time of removal");
+  r.write("id", id, "1", "grain id");
+  r.write("x", x, "d", "position at removal (N x 3)", {n, 3});
+  r.write("v", v, "u0", "velocity at removal (N x 3)", {n, 3});
+}
+
+std::string xdmf_grid(const std::string& h5name, const std::string& group, const Snapshot& s) {
+  std::ostringstream o;
+  const std::size_t n = s.id.size();
+  o << "      <Grid Name=\"" << group << "\" GridType=\"Uniform\">\n"
+    << "        <Time Value=\"" << std::setprecision(17) << s.t << "\"/>\n"
+    << "        <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << n << "\"/>\n"
+    << "        <Geometry GeometryType=\"XYZ\">\n"
+    << "          <DataItem Dimensions=\"" << n << " 3\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">"
+    << h5name << ":" << group << "/x</DataItem>\n        </Geometry>\n";
+  auto attr = [&](const char* name, const char* type, const char* dims, const char* numtype) {
+    o << "        <Attribute Name=\"" << name << "\" AttributeType=\"" << type << "\" Center=\"Node\">\n"
+      << "          <DataItem Dimensions=\"" << n << dims << "\" NumberType=\"" << numtype
+      << "\" Precision=\"8\" Format=\"HDF\">" << h5name << ":" << group << "/" << name
+      << "</DataItem>\n        </Attribute>\n";
+  };
+  attr("id", "Scalar", "", "Int");
+  attr("type", "Scalar", "", "Int");
+  attr("v", "Vector", " 3", "Float");
+  attr("w", "Vector", " 3", "Float");
+  o << "      </Grid>\n";
+  return o.str();
+}
+
+void write_xdmf(const std::string& path, const std::string& h5path, const std::vector<Snapshot>& snaps,
+                const Snapshot& final_state) {
+  const std::string h5name = fs::path(h5path).filename().string();
+  std::ostringstream o;
+  o << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n  <Domain>\n"
+    << "    <Grid Name=\"snapshots\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  for (std::size_t k = 0; k < snaps.size(); ++k) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/snapshots/%06zu", k);
+    o << xdmf_grid(h5name, name, snaps[k]);
+  }
+  o << "    </Grid>\n    <Grid Name=\"final\" GridType=\"Collection\" CollectionType=\"Temporal\">\n"
+    << xdmf_grid(h5name, "/final", final_state) << "    </Grid>\n  </Domain>\n</Xdmf>\n";
+  const std::string tmp = temp_name(path);
+  {
+    std::ofstream f(tmp);
+    f << o.str();
+    if (!f) throw std::runtime_error("cannot write '" + tmp + "'");
+  }
+  rename_into_place(tmp, path);
+}
+
+std::string xdmf_path(const std::string& h5path) {
+  fs::path p(h5path);
+  return (p.parent_path() / p.stem()).string() + ".xdmf";
+}
+
+/// The run file: written whole under a temporary name, then renamed.
+void write_run_file(const std::string& path, const Simulation& sim, const Accumulators& acc, const Analyser& an,
+                    const std::string& status) {
+  const std::string tmp = temp_name(path);
+  const Snapshot final_state = take_snapshot(sim);
+  try {
+    auto f = h5::File::create(tmp);
+    write_root_attrs(f, sim.config(), status);
+    write_constants(f.group("constants"), sim);
+    write_timeseries(f.group("timeseries"), acc.ts);
+    write_ejecta(f.group("ejecta"), sim.removals(), int(sim.config().analysis.psi_bins));
+    write_analysis(f, an.setup(), an.raw());
+    auto snaps = f.group("snapshots");
+    for (std::size_t k = 0; k < acc.snapshots.size(); ++k) {
+      char name[16];
+      std::snprintf(name, sizeof name, "%06zu", k);
+      write_snapshot(snaps.group(name), acc.snapshots[k]);
+    }
+    write_snapshot(f.group("final"), final_state);
+    f.flush();
+    f.close();
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  rename_into_place(tmp, path);
+  write_xdmf(xdmf_path(path), path, acc.snapshots, final_state);
+}
+
+// Checkpoint: everything the next step reads, so a restarted run continues
+// bitwise (DESIGN.md: restart).
+void write_checkpoint(const std::string& path, Simulation& sim, const Accumulators& acc, const Analyser& an,
+                      const std::string& status) {
+  const std::string tmp = temp_name(path);
+  try {
+    auto f = h5::File::create(tmp);
+    write_root_attrs(f, sim.config(), status);
+    auto st = f.group("state");
+    st.attr("step", sim.step_index());
+    st.attr("first_step", std::int64_t(sim.first_step_pending()));
+    st.attr("grains_alive", sim.grains_in_run());
+    auto& ps = sim.particles_mut();
+    st.attr("n_wall", std::int64_t(ps.n_wall));
+    auto pg = st.group("particles");
+    std::size_t k = 0;
+    const auto& names = ParticleStore::double_field_names();
+    ps.for_each_double_field([&](StaggeredArray& a) {
+      pg.write(names[k++], std::vector<double>(a.data(), a.data() + a.size()), "-", "checkpointed field");
+    });
+    pg.write("id", std::vector<std::int64_t>(ps.id.begin(), ps.id.end()), "1", "particle id");
+    pg.write("alive", std::vector<std::uint8_t>(ps.alive.begin(), ps.alive.end()), "1", "in the run");
+    const auto& pl = sim.pairs();
+    auto pr = st.group("pairs");
+    pr.write("i", std::vector<std::int64_t>(pl.i.begin(), pl.i.end()), "1", "slot of the smaller id");
+    pr.write("j", std::vector<std::int64_t>(pl.j.begin(), pl.j.end()), "1", "slot of the larger id");
+    pr.write("dtx", pl.dtx, "d", "tangential history");
+    pr.write("dty", pl.dty, "d", "tangential history");
+    pr.write("dtz", pl.dtz, "d", "tangential history");
+    pr.write("live", pl.live, "1", "partners in the run");
+    pr.write("touch", pl.touch, "1", "touching at the last step");
+    auto ac = st.group("accumulators");
+    ac.attr("impulse_z", acc.impulse_z);
+    ac.attr("last_fz", acc.last_fz);
+    ac.attr("removed_pz", acc.removed_pz);
+    ac.attr("removals_seen", std::int64_t(acc.removals_seen));
+    ac.attr("sum_fz", acc.sum_fz);
+    ac.attr("fz_steps", acc.fz_steps);
+    ac.attr("particle_steps", acc.particle_steps);
+    write_timeseries(f.group("timeseries"), acc.ts);
+    {
+      const auto& rm = sim.removals();
+      std::vector<double> t, x, v;
+      std::vector<std::int64_t> id;
+      for (const auto& r : rm) {
+        t.push_back(r.t), id.push_back(r.id);
+        x.insert(x.end(), r.x.begin(), r.x.end());
+        v.insert(v.end(), r.v.begin(), r.v.end());
+      }
+      auto g = f.group("removed");
+      g.write("t", t, "d/u0", "time of removal");
+      g.write("id", id, "1", "grain id");
+      g.write("x", x, "d", "position");
+      g.write("v", v, "u0", "velocity");
+    }
+    write_analysis(f, an.setup(), an.raw());
+    auto snaps = f.group("snapshots");
+    for (std::size_t s = 0; s < acc.snapshots.size(); ++s) {
+      char name[16];
+      std::snprintf(name, sizeof name, "%06zu", s);
+      write_snapshot(snaps.group(name), acc.snapshots[s]);
+    }
+    f.flush();
+    f.close();
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  rename_into_place(tmp, path);
+}
+
+void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc, Analyser& an) {
+  auto f = h5::File::open_read(path);
+  auto st = f.open_group("state");
+  auto& ps = sim.particles_mut();
+  auto pg = st.open_group("particles");
+  const auto ids = pg.read_int("id");
+  ps.n_wall = std::size_t(st.attr_int("n_wall"));
+  ps.resize(ids.size());
+  for (std::size_t s = 0; s < ids.size(); ++s) ps.id[s] = std::uint32_t(ids[s]);
+  const auto alive = pg.read_int("alive");
+  for (std::size_t s = 0; s < ids.size(); ++s) ps.alive[s] = std::uint8_t(alive[s]);
+  std::size_t k = 0;
+  const auto& names = ParticleStore::double_field_names();
+  ps.for_each_double_field([&](StaggeredArray& a) {
+    const auto v = pg.read_double(names[k++]);
+    std::copy(v.begin(), v.end(), a.data());
+  });
+  auto& pl = sim.pairs_mut();
+  auto pr = st.open_group("pairs");
+  const auto pi = pr.read_int("i"), pj = pr.read_int("j");
+  pl.i.assign(pi.begin(), pi.end());
+  pl.j.assign(pj.begin(), pj.end());
+  pl.dtx = pr.read_double("dtx");
+  pl.dty = pr.read_double("dty");
+  pl.dtz = pr.read_double("dtz");
+  const auto live = pr.read_int("live"), touch = pr.read_int("touch");
+  pl.live.assign(live.begin(), live.end());
+  pl.touch.assign(touch.begin(), touch.end());
+  for (auto* v : {&pl.fx, &pl.fy, &pl.fz, &pl.tx, &pl.ty, &pl.tz}) v->assign(pl.i.size(), 0.0);
+  pl.touching.clear();
+  pl.touching.reserve(pl.i.size());
+  for (std::size_t p = 0; p < pl.i.size(); ++p)
+    if (pl.touch[p]) pl.touching.push_back(std::uint32_t(p));
+  sim.rebuild_incidences();
+  sim.restore_counters(st.attr_int("step"), st.attr_int("first_step") != 0, st.attr_int("grains_alive"));
+
+  auto ac = st.open_group("accumulators");
+  acc.impulse_z = ac.attr_double("impulse_z");
+  acc.last_fz = ac.attr_double("last_fz");
+  acc.removed_pz = ac.attr_double("removed_pz");
+  acc.removals_seen = std::size_t(ac.attr_int("removals_seen"));
+  acc.sum_fz = ac.attr_double("sum_fz");
+  acc.fz_steps = ac.attr_int("fz_steps");
+  acc.particle_steps = ac.attr_double("particle_steps");
+  auto ts = f.open_group("timeseries");
+  acc.ts.t = ts.read_double("t");
+  acc.ts.grains = ts.read_int("grains");
+  acc.ts.kinetic_energy = ts.read_double("kinetic_energy");
+  acc.ts.contacts = ts.read_int("contacts");
+  acc.ts.target_force_z = ts.read_double("target_force_z");
+  acc.ts.target_impulse_z = ts.read_double("target_impulse_z");
+  acc.ts.grain_momentum_z = ts.read_double("grain_momentum_z");
+  auto rg = f.open_group("removed");
+  const auto rt = rg.read_double("t"), rx = rg.read_double("x"), rv = rg.read_double("v");
+  const auto rid = rg.read_int("id");
+  auto& rm = sim.removals_mut();
+  rm.clear();
+  for (std::size_t r = 0; r < rt.size(); ++r)
+    rm.push_back({rt[r], std::uint32_t(rid[r]), {rx[3 * r], rx[3 * r + 1], rx[3 * r + 2]},
+                  {rv[3 * r], rv[3 * r + 1], rv[3 * r + 2]}});
+  an.raw() = read_analysis(f).raw;
+  acc.snapshots.clear();
+  auto snaps = f.open_group("snapshots");
+  for (const auto& name : snaps.children()) acc.snapshots.push_back(read_snapshot(snaps.open_group(name)));
+}
+
+bool same_run(const std::optional<FileStatus>& st, const std::string& hash) {
+  return st && st->config_hash == hash;
+}
+
+std::string format_duration(double s) {
+  if (!std::isfinite(s) || s < 0) return "--";
+  char buf[32];
+  const long v = long(s + 0.5);
+  if (v >= 3600)
+    std::snprintf(buf, sizeof buf, "%ldh%02ldm", v / 3600, (v / 60) % 60);
+  else if (v >= 60)
+    std::snprintf(buf, sizeof buf, "%ldm%02lds", v / 60, v % 60);
+  else
+    std::snprintf(buf, sizeof buf, "%lds", v);
+  return buf;
+}
+
+}  // namespace
+
+std::optional<FileStatus> read_file_status(const std::string& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return std::nullopt;
+  try {
+    auto f = h5::File::open_read(path);
+    FileStatus s;
+    s.status = f.has_attr("status") ? f.attr_string("status") : "";
+    s.config_hash = f.has_attr("config_hash") ? f.attr_string("config_hash") : "";
+    return s;
+  } catch (const std::exception&) {
+    return FileStatus{"unreadable", ""};
+  }
+}
+
+InitialGrains read_initial(const std::string& path, const std::string& group) {
+  auto bad = [&](const std::string& what) {
+    return BadInput("--initial " + path + ": " + what);
+  };
+  std::error_code ec;
+  if (!fs::exists(path, ec)) throw bad("no such file");
+  h5::File f;
+  try {
+    f = h5::File::open_read(path);
+  } catch (const std::exception&) {
+    throw bad("not a readable HDF5 file (expected a granjet run file or snapshot)");
+  }
+  if (!f.exists(group)) throw bad("has no group '" + group + "' (use --initial-group to name one)");
+  InitialGrains g;
+  try {
+    auto grp = f.open_group(group);
+    std::vector<hsize_t> dims;
+    const auto id = grp.read_int("id", &dims);
+    const std::size_t n = id.size();
+    const auto type = grp.read_int("type");
+    const auto x = grp.read_double("x", &dims);
+    if (type.size() != n) throw bad(group + "/type has " + std::to_string(type.size()) + " entries, id has " + std::to_string(n));
+    auto check3 = [&](const std::vector<double>& a, const char* name) {
+      if (a.size() != 3 * n) throw bad(group + "/" + name + " must be N x 3 with N = " + std::to_string(n));
+      for (double c : a)
+        if (!std::isfinite(c)) throw bad(group + "/" + name + " holds a non-finite value");
+    };
+    const auto v = grp.read_double("v"), w = grp.read_double("w");
+    check3(x, "x");
+    check3(v, "v");
+    check3(w, "w");
+    g.t = grp.has_attr("t") ? grp.attr_double("t") : 0.0;
+    if (!std::isfinite(g.t)) throw bad(group + " attribute t is not finite");
+    std::vector<std::int64_t> seen;
+    for (std::size_t k = 0; k < n; ++k) {
+      if (type[k] != 0) continue;
+      if (id[k] < 0 || id[k] > 0x7fffffff) throw bad(group + "/id holds " + std::to_string(id[k]) + "; ids must be non-negative");
+      seen.push_back(id[k]);
+      g.id.push_back(std::uint32_t(id[k]));
+      g.x.push_back({x[3 * k], x[3 * k + 1], x[3 * k + 2]});
+      g.v.push_back({v[3 * k], v[3 * k + 1], v[3 * k + 2]});
+      g.w.push_back({w[3 * k], w[3 * k + 1], w[3 * k + 2]});
+    }
+    std::sort(seen.begin(), seen.end());
+    auto dup = std::adjacent_find(seen.begin(), seen.end());
+    if (dup != seen.end()) throw bad(group + "/id holds " + std::to_string(*dup) + " twice; ids must be unique");
+    if (g.id.empty()) throw bad(group + " holds no grains (type 0)");
+  } catch (const BadInput&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw bad(std::string("missing or malformed dataset in '") + group + "' (needs id, type, x, v, w): " + e.what());
+  }
+  return g;
+}
+
+RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream& err) {
+  h5::quiet_errors();
+  const Config& cfg = req.cfg;
+  const std::string& path = req.output;
+  const std::string ckpt = path + ".ckpt";
+  const std::string hash = config_hash(cfg);
+  RunResult result;
+
+  // Output and resume rules (SPEC §11), decided before anything is written.
+  const auto out_status = read_file_status(path);
+  const auto ck_status = read_file_status(ckpt);
+  bool resume = false;
+  if (out_status && !req.overwrite) {
+    if (out_status->status == "complete" && out_status->config_hash == hash) {
+      if (!req.quiet) err << req.label << path << ": already complete (config_hash " << hash << "), nothing to do\n";
+      result.already_complete = true;
+      return result;
+    }
+    const bool resumable = out_status->status == "interrupted" && out_status->config_hash == hash &&
+                           same_run(ck_status, hash) && ck_status->status != "failed";
+    if (!resumable)
+      throw BadInput("output file " + path + " exists (status " +
+                     (out_status->status.empty() ? std::string("unknown") : out_status->status) +
+                     (out_status->config_hash == hash ? ", same configuration"
+                                                      : ", config_hash " + out_status->config_hash + " != " + hash) +
+                     "); use --overwrite to replace it or choose another --output");
+    resume = true;
+  } else if (!out_status && ck_status && !req.overwrite) {
+    if (ck_status->config_hash != hash)
+      throw BadInput("checkpoint " + ckpt + " belongs to another configuration (config_hash " +
+                     ck_status->config_hash + " != " + hash + "); use --overwrite to start afresh");
+    if (ck_status->status == "failed")
+      throw BadInput("checkpoint " + ckpt + " is of a failed run and is never resumed; use --overwrite to start afresh");
+    resume = true;
+  }
+
+  std::optional<InitialGrains> initial;
+  if (req.initial) initial = read_initial(*req.initial, req.initial_group);
+  const Derived der = derive(cfg, initial ? std::optional<double>(initial->t) : std::nullopt);
+  resolve_kernel(cfg.run.kernel);
+
+  // An unwritable output path is bad input, found before the run starts.
+  {
+    const std::string probe = temp_name(path);
+    std::ofstream f(probe);
+    if (!f) throw BadInput("output " + path + ": cannot write there (check the directory exists and is writable)");
+    f.close();
+    fs::remove(probe);
+  }
+
+  const int threads = cfg.run.threads > 0 ? int(cfg.run.threads) : omp_get_num_procs();
+  omp_set_num_threads(threads);
+
+  Simulation sim(cfg, der, initial ? &*initial : nullptr);
+  Analyser an(analysis_setup(cfg, der));
+  Accumulators acc;
+  if (resume) {
+    read_checkpoint(ckpt, sim, acc, an);
+    result.resumed = true;
+    if (!req.quiet)
+      err << req.label << "resuming " << path << " from " << ckpt << " at t = " << sim.time() << "\n";
+  }
+  if (!req.quiet && !resume && der.window_end <= der.window_start)
+    err << req.label << "warning: the averaging window is empty (the jet is too short for the default window); "
+        << "no /profiles will be written\n";
+
+  const double dt = der.contact.dt;
+  ContactBuffer cb;
+  sim.set_observer([&](const Simulation& s) {
+    const std::int64_t gs = s.global_step();
+    const double fz = s.target_force_z();
+    if (der.timeseries_stride > 0 && gs % der.timeseries_stride == 0) {
+      const auto& rm = s.removals();
+      for (; acc.removals_seen < rm.size(); ++acc.removals_seen) acc.removed_pz += rm[acc.removals_seen].v[2];
+      acc.ts.t.push_back(s.time());
+      acc.ts.grains.push_back(s.grains_in_run());
+      acc.ts.kinetic_energy.push_back(s.kinetic_energy());
+      acc.ts.contacts.push_back(s.contacts());
+      acc.ts.target_force_z.push_back(fz);
+      acc.ts.target_impulse_z.push_back(acc.impulse_z);  // over the steps before this one
+      acc.ts.grain_momentum_z.push_back(s.grain_momentum_z() + acc.removed_pz);
+      if (!std::isfinite(acc.ts.kinetic_energy.back()))
+        throw RunFailure("non-finite kinetic energy at t = " + std::to_string(s.time()));
+    }
+    // The same AB2 weights as the grains' velocity update, so the impulse
+    // matches their momentum change to round-off.
+    acc.impulse_z += s.first_step_pending() ? dt * fz : dt * (1.5 * fz - 0.5 * acc.last_fz);
+    acc.last_fz = fz;
+    acc.sum_fz += fz;
+    ++acc.fz_steps;
+    acc.particle_steps += double(s.grains_in_run()) + double(s.particles().n_wall);
+    if (der.snapshot_stride > 0 && gs % der.snapshot_stride == 0) acc.snapshots.push_back(take_snapshot(s));
+    if (gs % der.sample_stride == 0 && an.block_of(s.time()) >= 0) an.sample(s.time(), sample_view(s, cb));
+  });
+
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  g_signal = 0;
+  const bool tty = ::isatty(2) != 0;
+  using clock = std::chrono::steady_clock;
+  const auto t0 = clock::now();
+  auto last_report = t0;
+  const std::int64_t step_begin = sim.step_index();
+  const double particle_steps_begin = acc.particle_steps;
+  auto progress = [&](bool final_line) {
+    const double wall = std::chrono::duration<double>(clock::now() - t0).count();
+    const double rate = wall > 0 ? double(sim.step_index() - step_begin) / wall : 0.0;
+    const double eta = rate > 0 ? double(der.steps - sim.step_index()) / rate : NAN;
+    char line[256];
+    std::snprintf(line, sizeof line, "%sgrains left %lld/%lld  t = %.1f/%.1f  %.0f steps/s  ETA %s",
+                  req.label.c_str(), (long long)sim.grains_in_run(), (long long)sim.grains_total(), sim.time(),
+                  der.t_max, rate, final_line ? "0s" : format_duration(eta).c_str());
+    if (tty)
+      err << "\r" << line << "\033[K" << (final_line ? "\n" : "") << std::flush;
+    else
+      err << line << "\n" << std::flush;
+  };
+
+  try {
+    while (!sim.done()) {
+      sim.step();
+      if (der.checkpoint_stride > 0 && sim.global_step() % der.checkpoint_stride == 0 && !sim.done())
+        write_checkpoint(ckpt, sim, acc, an, "running");
+      if (g_signal) {
+        const int sig = g_signal;
+        write_checkpoint(ckpt, sim, acc, an, "interrupted");
+        write_run_file(path, sim, acc, an, "interrupted");
+        if (!req.quiet && tty) err << "\n";
+        err << req.label << "interrupted by signal " << sig << " at t = " << sim.time() << "; checkpoint " << ckpt
+            << " kept, rerun the same command to resume\n";
+        result.exit_code = 128 + sig;
+        return result;
+      }
+      if (!req.quiet && (sim.step_index() & 63) == 0) {
+        const auto now = clock::now();
+        const double since = std::chrono::duration<double>(now - last_report).count();
+        if ((tty && since >= 0.5) || (!tty && since >= 30.0)) {
+          progress(false);
+          last_report = now;
+        }
+      }
+    }
+  } catch (const RunFailure& e) {
+    if (!req.quiet && tty) err << "\n";
+    err << req.label << "run failed at t = " << sim.time() << ": " << e.what() << "\n";
+    try {
+      write_checkpoint(ckpt, sim, acc, an, "failed");
+      write_run_file(path, sim, acc, an, "failed");
+    } catch (const std::exception& w) {
+      err << req.label << "could not write the failed run's file: " << w.what() << "\n";
+    }
+    result.exit_code = 1;
+    return result;
+  }
+  if (!req.quiet) progress(true);
+  const double wall = std::chrono::duration<double>(clock::now() - t0).count();
+  write_run_file(path, sim, acc, an, "complete");
+  std::error_code ec;
+  fs::remove(ckpt, ec);
+
+  if (!req.quiet) {
+    std::vector<std::array<double, 3>> vs;
+    for (const auto& r : sim.removals()) vs.push_back(r.v);
+    const auto ej = ejecta_stats(vs, int(cfg.analysis.psi_bins));
+    out << std::fixed << std::setprecision(3);
+    out << "granjet run: " << path << " (" << cfg.preset << ", config_hash " << hash << ")\n"
+        << "  grains in          " << sim.grains_total() << "\n"
+        << "  grains out         " << (sim.grains_total() - sim.grains_in_run()) << " removed, "
+        << sim.grains_in_run() << " still in the run\n"
+        << "  simulated          t = " << der.t_start << " .. " << sim.time() << " (" << sim.step_index()
+        << " steps of dt = " << std::setprecision(6) << dt << std::setprecision(3) << ")\n"
+        << "  mean target force  " << (acc.fz_steps ? acc.sum_fz / double(acc.fz_steps) : 0.0) << " m u0^2/d\n"
+        << "  mean ejecta angle  " << ej.mean << " deg (sd " << ej.std << ")\n"
+        << "  wall time          " << std::setprecision(1) << wall << " s on " << threads << " thread(s), "
+        << kernel_path_name(sim.kernel()) << " kernels\n"
+        << "  throughput         " << std::scientific << std::setprecision(3)
+        << (wall > 0 ? (acc.particle_steps - particle_steps_begin) / wall : 0.0) << " particle-steps/s\n"
+        << std::defaultfloat;
+  }
+  return result;
+}
+
+}  // namespace granjet
