@@ -19,25 +19,31 @@ struct Config {
     double k_n = 498.0, eta_n = 2.88;
     double k_t = 0.2 * 498.0, eta_t = 0.5 * 2.88;  // derived from k_n, eta_n unless given
     double mu = 0.2;
+    bool operator==(const Contact&) const = default;
   } contact;
   struct Integration {
     std::optional<double> dt_fraction;  // of t_c; default 0.02 when dt is not given
     std::optional<double> dt;
+    bool operator==(const Integration&) const = default;
   } integration;
   struct Neighbour {
     double skin = 0.3;
+    bool operator==(const Neighbour&) const = default;
   } neighbour;
   struct Jet {
     double diameter = 10.0, phi_tilde = 0.5;
     std::int64_t grains = 20000, seed = 1;
     double z_start = 1.5;
+    bool operator==(const Jet&) const = default;
   } jet;
   struct Target {
     double diameter = 22.0, k_p = 10.0, eta_p = 5.0 * 2.88;  // eta_p = 5 eta_n unless given
     Rotation rotation = Rotation::Free;
+    bool operator==(const Target&) const = default;
   } target;
   struct Domain {
     std::optional<double> r_out, z_min;  // defaults: SPEC §7
+    bool operator==(const Domain&) const = default;
   } domain;
   struct Run {
     std::optional<double> t_max;
@@ -45,6 +51,7 @@ struct Config {
     std::int64_t threads = 0;  // 0: all cores
     KernelChoice kernel = KernelChoice::Auto;
     bool rigid_jet = false;
+    bool operator==(const Run&) const = default;
   } run;
   struct Analysis {
     std::optional<double> dz, dr;  // dz default 5; dr default R_ref / 5
@@ -55,18 +62,22 @@ struct Config {
     std::optional<double> e_eff;
     std::int64_t psi_bins = 90;
     ContactBinning contact_binning = ContactBinning::ContactPoint;
+    bool operator==(const Analysis&) const = default;
   } analysis;
   struct Output {
     std::string file = "granjet.h5";
     double timeseries_every = 0.1, snapshot_every = 100.0, checkpoint_every = 50.0;
+    bool operator==(const Output&) const = default;
   } output;
   std::string preset = "rheology";
+  bool operator==(const Config&) const = default;
 };
 
 /// The layers of SPEC §11, applied in order: preset, file, each --set.
 /// Raw values are kept per layer so that an exclusive pair (dt/dt_fraction,
 /// t_max/steps) given twice in one layer is an error while a later layer's
-/// key replaces an earlier one's.
+/// key replaces an earlier one's. file, text, set and set_value layers apply
+/// in the order they are called.
 class ConfigBuilder {
  public:
   ConfigBuilder();
@@ -74,7 +85,9 @@ class ConfigBuilder {
   ConfigBuilder(ConfigBuilder&&) noexcept;
   ConfigBuilder& operator=(ConfigBuilder&&) noexcept;
 
-  /// Throws BadInput naming the preset and listing the valid ones.
+  /// The base layer, under every other whenever it is called (a second call
+  /// replaces the first). Throws BadInput naming the preset and listing the
+  /// valid ones.
   void preset(const std::string& name);
   /// A TOML file: throws BadInput naming the file (unreadable, syntax) or
   /// each bad key (unknown section or key, with suggestions; wrong type).
@@ -107,5 +120,15 @@ std::string canonical_text(const Config& cfg, bool for_hash = false);
 std::string config_hash(const Config& cfg);
 /// Re-reads a canonical text (as written to a run file) into a Config.
 Config config_from_canonical(const std::string& text);
+
+/// Contact constants of SPEC §3 with m = 1 (reduced mass m/2):
+/// omega^2 = 2 k_n/m - (eta_n/m)^2, t_c = pi/omega, e = exp(-(eta_n/m) t_c);
+/// dt = integration.dt, else dt_fraction t_c; e_eff = analysis.e_eff, else
+/// e_bar = e - (pi/2) mu + (9/2) mu^2 when mu > 0, else e (SPEC §9).
+/// The only place these formulas live; NaN where eta_n >= sqrt(2 k_n m).
+struct ContactConstants {
+  double e, t_c, omega, dt, e_eff;
+};
+ContactConstants contact_constants(const Config& cfg);
 
 }  // namespace granjet
