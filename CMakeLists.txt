@@ -1,6 +1,6 @@
 # granjet: discrete-element engine for granular jet impact (see README.md).
 cmake_minimum_required(VERSION 3.20)
-project(granjet VERSION 0.1.0 LANGUAGES CXX)
+project(granjet VERSION 0.1.0 LANGUAGES C CXX)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)

@@ -751,7 +751,9 @@ const std::vector<std::string>& config_keys() {
 }
 
 std::string canonical_text(const Config& cfg, bool for_hash) {
-  std::string out = "preset = " + quote(cfg.preset) + "\n";
+  // The preset is provenance, not physics: two routes to the same values are
+  // the same run, so it stays out of the hash.
+  std::string out = for_hash ? std::string() : "preset = " + quote(cfg.preset) + "\n";
   std::string_view section;
   for (const auto& d : kKeys) {
     if (for_hash && !d.hashed) continue;

@@ -2,6 +2,7 @@
 #include "engine/io_hdf5.hpp"
 
 #include <algorithm>
+#include <cstring>
 #include <stdexcept>
 
 namespace granjet::h5 {
@@ -160,10 +161,19 @@ std::vector<std::int64_t> Node::read_int(const std::string& name, std::vector<hs
   return read_dataset<std::int64_t>(id(), name, H5T_NATIVE_INT64, dims);
 }
 
+// Strings are variable-length UTF-8, so that h5py reads them as str, not bytes.
+static Handle vstring_type() {
+  Handle t(checked(H5Tcopy(H5T_C_S1), "string type"), H5Tclose);
+  H5Tset_size(t.id(), H5T_VARIABLE);
+  H5Tset_cset(t.id(), H5T_CSET_UTF8);
+  return t;
+}
+
 void Node::attr(const std::string& name, const std::string& value) {
-  auto t = string_type(value.size() + 1);
+  auto t = vstring_type();
   Handle space(H5Screate(H5S_SCALAR), H5Sclose);
-  write_attr_raw(id(), name, t.id(), space.id(), value.c_str());
+  const char* p = value.c_str();
+  write_attr_raw(id(), name, t.id(), space.id(), &p);
 }
 void Node::attr(const std::string& name, double value) {
   Handle space(H5Screate(H5S_SCALAR), H5Sclose);
@@ -174,14 +184,12 @@ void Node::attr(const std::string& name, std::int64_t value) {
   write_attr_raw(id(), name, H5T_NATIVE_INT64, space.id(), &value);
 }
 void Node::attr(const std::string& name, const std::vector<std::string>& values) {
-  std::size_t width = 1;
-  for (const auto& v : values) width = std::max(width, v.size() + 1);
-  std::vector<char> buf(width * values.size(), '\0');
-  for (std::size_t i = 0; i < values.size(); ++i) std::copy(values[i].begin(), values[i].end(), &buf[i * width]);
-  auto t = string_type(width);
+  std::vector<const char*> ptrs;
+  for (const auto& v : values) ptrs.push_back(v.c_str());
+  auto t = vstring_type();
   hsize_t n = values.size();
   Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
-  write_attr_raw(id(), name, t.id(), space.id(), buf.data());
+  write_attr_raw(id(), name, t.id(), space.id(), ptrs.data());
 }
 bool Node::has_attr(const std::string& name) const { return H5Aexists(id(), name.c_str()) > 0; }
 
@@ -218,15 +226,16 @@ std::int64_t Node::attr_int(const std::string& name) const {
 }
 std::vector<std::string> Node::attr_strings(const std::string& name) const {
   Handle a(checked(H5Aopen(id(), name.c_str(), H5P_DEFAULT), "no attribute " + name), H5Aclose);
-  Handle ft(H5Aget_type(a.id()), H5Tclose);
   Handle space(H5Aget_space(a.id()), H5Sclose);
-  hssize_t n = H5Sget_simple_extent_npoints(space.id());
-  std::size_t width = H5Tget_size(ft.id());
-  std::vector<char> buf(width * std::max<hssize_t>(n, 0) + 1, '\0');
-  auto mt = string_type(width);
-  if (n > 0) check(H5Aread(a.id(), mt.id(), buf.data()), "read attr " + name);
+  const hssize_t n = H5Sget_simple_extent_npoints(space.id());
+  std::vector<char*> ptrs(std::size_t(std::max<hssize_t>(n, 0)), nullptr);
+  auto mt = vstring_type();
+  if (n > 0) check(H5Aread(a.id(), mt.id(), ptrs.data()), "read attr " + name);
   std::vector<std::string> out;
-  for (hssize_t i = 0; i < n; ++i) out.emplace_back(std::string(&buf[i * width], strnlen(&buf[i * width], width)));
+  for (char* p : ptrs) {
+    out.emplace_back(p ? p : "");
+    H5free_memory(p);
+  }
   return out;
 }
 

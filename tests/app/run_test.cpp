@@ -1,0 +1,204 @@
+// End to end through the real `granjet` binary: small jets, output and
+// resume rules, determinism across threads and kernels, bad input (SPEC §11).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "engine/io_hdf5.hpp"
+
+namespace fs = std::filesystem;
+using granjet::h5::File;
+
+namespace {
+
+struct Proc {
+  int status;
+  std::string output;  // stdout and stderr together
+};
+
+Proc run(const std::string& args) {
+  const std::string cmd = std::string(GRANJET_BINARY) + " " + args + " 2>&1";
+  Proc p{0, {}};
+  FILE* f = popen(cmd.c_str(), "r");
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, f)) p.output.append(buf, n);
+  const int st = pclose(f);
+  p.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+  return p;
+}
+
+class TempDir {
+ public:
+  TempDir() {
+    char tmpl[] = "/tmp/granjet_test_XXXXXX";
+    path_ = mkdtemp(tmpl);
+  }
+  ~TempDir() { fs::remove_all(path_); }
+  std::string operator/(const std::string& name) const { return (fs::path(path_) / name).string(); }
+  std::size_t entries() const {
+    return std::size_t(std::distance(fs::directory_iterator(path_), fs::directory_iterator()));
+  }
+
+ private:
+  std::string path_;
+};
+
+// A small jet that reaches the target, spreads and loses grains within t = 30.
+const std::string kSmallJet =
+    "--preset rheology --set jet.grains=2000 --set jet.diameter=8 --set target.diameter=12 "
+    "--set run.t_max=30 --set output.snapshot_every=10 --set output.checkpoint_every=0 --quiet ";
+
+void expect_same_datasets(const std::string& a, const std::string& b, const std::vector<std::string>& names) {
+  auto fa = File::open_read(a), fb = File::open_read(b);
+  for (const auto& n : names) {
+    const auto va = fa.read_double(n), vb = fb.read_double(n);
+    ASSERT_EQ(va.size(), vb.size()) << n;
+    for (std::size_t k = 0; k < va.size(); ++k)
+      ASSERT_TRUE(std::memcmp(&va[k], &vb[k], sizeof(double)) == 0)
+          << n << "[" << k << "]: " << va[k] << " vs " << vb[k];
+  }
+}
+
+const std::vector<std::string> kCompared = {
+    "final/x", "final/v", "final/w", "final/id", "timeseries/kinetic_energy", "timeseries/target_force_z",
+    "timeseries/contacts", "ejecta/removed/v", "ejecta/psi_counts", "analysis/raw/M/sum_fr"};
+
+}  // namespace
+
+TEST(EndToEnd, SmallJetConservesGrainsAndMomentum) {
+  TempDir dir;
+  const auto out = dir / "small.h5";
+  const auto p = run(kSmallJet + "--output " + out);
+  ASSERT_EQ(p.status, 0) << p.output;
+  auto f = File::open_read(out);
+  EXPECT_EQ(f.attr_string("status"), "complete");
+  const auto grains = f.read_int("timeseries/grains");
+  const auto t = f.read_double("timeseries/t");
+  const auto removed_t = f.read_double("ejecta/removed/t");
+  ASSERT_GT(removed_t.size(), 0u) << "the small jet should lose grains by t = 30";
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    const auto gone = std::count_if(removed_t.begin(), removed_t.end(), [&](double r) { return r <= t[k] + 1e-12; });
+    ASSERT_EQ(grains[k] + gone, 2000) << "at t = " << t[k];
+  }
+  // The impulse delivered to the target equals the grains' loss of z momentum.
+  const auto imp = f.read_double("timeseries/target_impulse_z");
+  const auto pz = f.read_double("timeseries/grain_momentum_z");
+  const double p0 = pz.front();
+  EXPECT_NEAR(p0, -2000.0, 1e-9);
+  double scale = 0;
+  for (double v : imp) scale = std::max(scale, std::fabs(v));
+  ASSERT_GT(scale, 100.0) << "the jet should push the target";
+  for (std::size_t k = 0; k < pz.size(); ++k)
+    ASSERT_NEAR(pz[k] - p0, -imp[k], 1e-3 * scale) << "at t = " << t[k];
+  // The XDMF sidecar names the file's snapshot groups.
+  std::ifstream x(dir / "small.xdmf");
+  std::string xdmf((std::istreambuf_iterator<char>(x)), std::istreambuf_iterator<char>());
+  EXPECT_NE(xdmf.find("small.h5:/snapshots/000000/x"), std::string::npos);
+  EXPECT_NE(xdmf.find("small.h5:/final/x"), std::string::npos);
+  EXPECT_TRUE(f.exists("snapshots/000003/x"));
+}
+
+TEST(EndToEnd, OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical) {
+  TempDir dir;
+  ASSERT_EQ(run(kSmallJet + "--threads 1 --output " + (dir / "t1.h5")).status, 0);
+  ASSERT_EQ(run(kSmallJet + "--threads 2 --output " + (dir / "t2.h5")).status, 0);
+  ASSERT_EQ(run(kSmallJet + "--threads 2 --set run.kernel=scalar --output " + (dir / "scalar.h5")).status, 0);
+  expect_same_datasets(dir / "t1.h5", dir / "t2.h5", kCompared);
+  expect_same_datasets(dir / "t1.h5", dir / "scalar.h5", kCompared);
+}
+
+TEST(EndToEnd, CompleteOutputIsNotRunAgainAndOtherOutputIsRefused) {
+  TempDir dir;
+  const auto out = dir / "a.h5";
+  ASSERT_EQ(run(kSmallJet + "--set run.t_max=3 --output " + out).status, 0);
+  const auto again = run(kSmallJet + "--set run.t_max=3 --output " + out);
+  EXPECT_EQ(again.status, 0);
+  const auto other = run(kSmallJet + "--set run.t_max=4 --output " + out);
+  EXPECT_EQ(other.status, 2);
+  EXPECT_NE(other.output.find(out), std::string::npos) << other.output;
+  EXPECT_NE(other.output.find("--overwrite"), std::string::npos) << other.output;
+  EXPECT_EQ(run(kSmallJet + "--set run.t_max=4 --overwrite --output " + out).status, 0);
+  auto f = File::open_read(out);
+  EXPECT_NEAR(f.open_group("constants").attr_double("t_max"), 4.0, 1e-12);
+}
+
+TEST(EndToEnd, InterruptedRunResumesToTheSameDatasets) {
+  TempDir dir;
+  const auto ref = dir / "ref.h5";
+  ASSERT_EQ(run(kSmallJet + "--set run.t_max=12 --output " + ref).status, 0);
+  // Interrupt with SIGINT once a checkpoint exists, then rerun the same command.
+  const auto out = dir / "res.h5";
+  const std::string args = kSmallJet + "--set run.t_max=12 --set output.checkpoint_every=2 --output " + out;
+  const std::string cmd = "timeout -s INT 2 " + std::string(GRANJET_BINARY) + " " + args + " >/dev/null 2>&1";
+  const int st = std::system(cmd.c_str());
+  const int code = WEXITSTATUS(st);
+  if (code == 0) GTEST_SKIP() << "the run finished before the signal; machine too fast for this test";
+  ASSERT_EQ(code, 130);
+  auto s = File::open_read(out).attr_string("status");
+  EXPECT_EQ(s, "interrupted");
+  ASSERT_TRUE(fs::exists(out + ".ckpt"));
+  const auto p = run(args);
+  ASSERT_EQ(p.status, 0) << p.output;
+  EXPECT_FALSE(fs::exists(out + ".ckpt"));
+  expect_same_datasets(ref, out, kCompared);
+}
+
+TEST(EndToEnd, BadInputExitsTwoNamingTheKeyAndWritesNothing) {
+  TempDir dir;
+  std::ofstream(dir / "both.toml") << "[integration]\ndt = 0.001\ndt_fraction = 0.01\n";
+  std::ofstream(dir / "syntax.toml") << "[contact\nk_n = 1\n";
+  std::ofstream(dir / "notes.h5") << "not an HDF5 file\n";
+  struct Case {
+    std::string args, must_name;
+  };
+  const std::vector<Case> cases = {
+      {"--set contact.kn=400", "contact.kn"},
+      {"--set nosuch.key=1", "nosuch"},
+      {"--set jet.grains=abc", "jet.grains"},
+      {"--set contact.k_n=nan", "contact.k_n"},
+      {"--set contact.k_n=inf", "contact.k_n"},
+      {"--set contact.eta_n=40", "contact.eta_n"},
+      {"--set jet.phi_tilde=1.5", "jet.phi_tilde"},
+      {"--set analysis.blocks=1", "analysis.blocks"},
+      {dir / "both.toml", "dt_fraction"},
+      {dir / "syntax.toml", "syntax.toml"},
+      {"--initial " + (dir / "notes.h5") + " --set run.t_max=1", "notes.h5"},
+      {"--initial " + (dir / "missing.h5") + " --set run.t_max=1", "missing.h5"},
+      {"--set run.t_max=5 --set analysis.window_start=100", "analysis.window_start"},
+      {"--set run.kernel=avx1024", "run.kernel"},
+      {"--preset nosuch", "nosuch"},
+  };
+  for (const auto& c : cases) {
+    const auto out = dir / "out.h5";
+    const auto p = run("run " + c.args + " --quiet --output " + out);
+    EXPECT_EQ(p.status, 2) << c.args << "\n" << p.output;
+    EXPECT_NE(p.output.find(c.must_name), std::string::npos) << c.args << "\n" << p.output;
+    EXPECT_FALSE(fs::exists(out)) << c.args;
+  }
+  const auto p = run("run --quiet --output /nonexistent/dir/out.h5");
+  EXPECT_EQ(p.status, 2) << p.output;
+  EXPECT_NE(p.output.find("/nonexistent/dir/out.h5"), std::string::npos) << p.output;
+  EXPECT_EQ(dir.entries(), 3u) << "bad input must leave no file behind";
+}
+
+TEST(EndToEnd, InitialSnapshotContinuesFromItsTime) {
+  TempDir dir;
+  const auto first = dir / "first.h5";
+  ASSERT_EQ(run(kSmallJet + "--set run.t_max=5 --output " + first).status, 0);
+  const auto next = dir / "next.h5";
+  const auto p = run("run --quiet --set target.diameter=12 --set run.t_max=6 --initial " + first + " --output " + next);
+  ASSERT_EQ(p.status, 0) << p.output;
+  auto f = File::open_read(next);
+  const auto t = f.read_double("timeseries/t");
+  ASSERT_FALSE(t.empty());
+  const double t0 = File::open_read(first).open_group("final").attr_double("t");
+  EXPECT_GE(t.front(), t0 - 1e-9);  // the first row on the global 0.1 cadence
+  EXPECT_LE(t.front(), t0 + 0.1 + 1e-9);
+  EXPECT_EQ(f.read_int("final/id").size(), File::open_read(first).read_int("final/id").size());
+}
