@@ -454,6 +454,25 @@ RunAnalysis write_analysis(h5::Node& root, const AnalysisSetup& su, const RawSum
   return ra;
 }
 
+std::string string_attribute(const h5::Node& node, const std::string& name) {
+  const hid_t a = H5Aopen(node.id(), name.c_str(), H5P_DEFAULT);
+  if (a < 0) throw std::runtime_error("no attribute " + name);
+  h5::Handle ah(a, H5Aclose);
+  h5::Handle ft(H5Aget_type(a), H5Tclose);
+  if (H5Tget_class(ft.id()) != H5T_STRING) throw std::runtime_error("attribute " + name + " is not a string");
+  h5::Handle mt(H5Tcopy(ft.id()), H5Tclose);
+  if (H5Tis_variable_str(ft.id()) > 0) {
+    char* p = nullptr;
+    if (H5Aread(a, mt.id(), &p) < 0) throw std::runtime_error("cannot read attribute " + name);
+    std::string s = p ? p : "";
+    H5free_memory(p);
+    return s;
+  }
+  std::vector<char> buf(H5Tget_size(ft.id()) + 1, '\0');
+  if (H5Aread(a, mt.id(), buf.data()) < 0) throw std::runtime_error("cannot read attribute " + name);
+  return std::string(buf.data());
+}
+
 AnalysisRecord read_analysis(const h5::Node& root) {
   if (!root.exists("analysis")) throw std::runtime_error("no /analysis group");
   const h5::Node an = root.open_group("analysis");
@@ -471,9 +490,9 @@ AnalysisRecord read_analysis(const h5::Node& root) {
   if (an.has_attr("mass")) su.mass = an.attr_double("mass");
   if (an.has_attr("diameter")) su.diameter = an.attr_double("diameter");
   if (an.has_attr("contact_binning"))
-    su.binning = an.attr_string("contact_binning") == "grain_centre" ? ContactBinning::GrainCentre
+    su.binning = string_attribute(an, "contact_binning") == "grain_centre" ? ContactBinning::GrainCentre
                                                                        : ContactBinning::ContactPoint;
-  rec.window = an.attr_string("window");
+  rec.window = string_attribute(an, "window");
   if (su.bins < 1 || su.blocks < 1) throw std::runtime_error("/analysis has bins or blocks < 1");
 
   const h5::Node rg = an.open_group("raw");

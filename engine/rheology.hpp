@@ -120,4 +120,8 @@ AnalysisRecord read_analysis(const h5::Node& root);
 Profiles read_profiles(const h5::Node& group);
 MuIFit read_fit(const h5::Node& group);
 
+/// A string attribute, fixed or variable length, ASCII or UTF-8 (the memory
+/// type copies the file's, so no character-set conversion is asked for).
+std::string string_attribute(const h5::Node& node, const std::string& name);
+
 }  // namespace granjet
