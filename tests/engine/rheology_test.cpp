@@ -5,9 +5,15 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <numbers>
+#include <fstream>
 #include <random>
+#include <set>
+#include <sstream>
+
+#include "engine/report.hpp"
 
 namespace granjet {
 namespace {
@@ -313,6 +319,206 @@ TEST(RheologyHdf5, EmptyWindowWritesNoProfilesAndSaysEmpty) {
   // A window that is open but got no sample is empty too.
   su.window_end = 60;
   EXPECT_TRUE(window_empty(su, raw));
+}
+
+// ---- granjet analyse ----
+
+TEST(Report, ValueWithErrorShowsTheErrorInTheLastDigits) {
+  EXPECT_EQ(value_with_error(0.12345, 0.0056), "0.123(6)");
+  EXPECT_EQ(value_with_error(0.12345, 0.0156), "0.123(16)");
+  EXPECT_EQ(value_with_error(-2.5, 0.3), "-2.5(3)");
+  EXPECT_EQ(value_with_error(1234.0, 37.0), "1230(40)");
+  EXPECT_EQ(value_with_error(3.2e-9, 4e-11), "3.20(4)e-9");
+  EXPECT_EQ(value_with_error(not_a_number, 0.1), "-");
+  EXPECT_EQ(value_with_error(0.5, not_a_number), "0.5(?)");
+  EXPECT_EQ(value_with_error(0.5, 0.0), "0.5(0)");
+}
+
+// A sheared, compressed near-wall layer: mu* > 0 and I > 0 in most bins.
+RawSums sheared_run(const AnalysisSetup& su, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> U(0, 1);
+  std::normal_distribution<double> G(0, 1);
+  Analyser an(su);
+  const int n = 3000;
+  std::vector<double> x(n), y(n), z(n), vx(n), vy(n), vz(n), fx, fy, fz;
+  std::vector<std::uint8_t> g(n, 1);
+  std::vector<std::uint32_t> ci, cj;
+  for (int t = 0; t < 4 * su.blocks; ++t) {
+    for (int i = 0; i < n; ++i) {
+      const double rho = su.bins * su.dr * std::sqrt(U(rng)), th = 2 * pi * U(rng);
+      z[i] = 0.8 + 4 * U(rng);
+      const double vr = 0.2 * z[i] + 0.2 * G(rng), vzz = -0.5 + 0.02 * rho + 0.2 * G(rng);
+      x[i] = rho * std::cos(th), y[i] = rho * std::sin(th);
+      vx[i] = vr * std::cos(th) + 0.2 * G(rng), vy[i] = vr * std::sin(th) + 0.2 * G(rng), vz[i] = vzz;
+    }
+    ci.clear(), cj.clear(), fx.clear(), fy.clear(), fz.clear();
+    for (int i = 0; i + 1 < n; i += 2) {
+      // Repulsion along r_ij and a shear force -F_r along r_z: sigma_rz < 0.
+      const double rx = x[i] - x[i + 1], ry = y[i] - y[i + 1], rz = z[i] - z[i + 1];
+      const double rho = std::hypot(x[i], y[i]) + 1e-9;
+      const double s = 0.3 * rz;
+      ci.push_back(i), cj.push_back(i + 1);
+      fx.push_back(0.05 * rx - s * x[i] / rho), fy.push_back(0.05 * ry - s * y[i] / rho), fz.push_back(0.05 * rz);
+    }
+    SampleView v;
+    v.n_slots = n, v.x = x.data(), v.y = y.data(), v.z = z.data();
+    v.vx = vx.data(), v.vy = vy.data(), v.vz = vz.data(), v.is_grain = g.data();
+    v.n_contacts = ci.size(), v.pair_i = ci.data(), v.pair_j = cj.data();
+    v.fx = fx.data(), v.fy = fy.data(), v.fz = fz.data();
+    an.sample(t * 0.25 + 0.1, v);
+  }
+  return an.raw();
+}
+
+Config run_config(const std::vector<std::string>& sets) {
+  ConfigBuilder b;
+  b.preset("rheology");
+  for (const auto& s : sets) b.set(s);
+  return b.resolve();
+}
+
+AnalysisSetup report_setup() {
+  AnalysisSetup su;
+  su.blocks = 4, su.window_start = 0, su.window_end = 1, su.e_eff = 0.61584;
+  return su;
+}
+
+std::string write_run(const std::string& name, const Config& cfg, const RawSums& raw, const AnalysisSetup& su) {
+  const std::string path = temp_file(name);
+  auto f = h5::File::create(path);
+  f.attr("schema_version", std::int64_t{1});
+  f.attr("status", std::string("complete"));
+  f.attr("config", canonical_text(cfg));
+  write_analysis(f, su, raw);
+  return path;
+}
+
+TEST(Report, RunsArePooledIntoCasesAndFitGroups) {
+  h5::quiet_errors();
+  const AnalysisSetup su = report_setup();
+  const RawSums r1 = sheared_run(su, 1), r2 = sheared_run(su, 2), r3 = sheared_run(su, 3);
+  // Seeds 1, 2 pool; phi_tilde 0.7 is another case of the same fit group;
+  // run.* and output.* do not split a case.
+  std::vector<RunInput> runs = {
+      {"a", run_config({"jet.seed=1", "jet.phi_tilde=0.5"}), {su, r1, "ok"}},
+      {"b", run_config({"jet.seed=2", "jet.phi_tilde=0.5", "run.t_max=300", "output.file=x.h5"}), {su, r2, "ok"}},
+      {"c", run_config({"jet.seed=1", "jet.phi_tilde=0.7"}), {su, r3, "ok"}},
+  };
+  const PooledRuns pr = pool_cases(runs);
+  ASSERT_EQ(pr.cases.size(), 2u);
+  ASSERT_EQ(pr.groups.size(), 1u);
+  EXPECT_EQ(pr.cases[0].name, "jet.phi_tilde=0.5");
+  EXPECT_EQ(pr.cases[1].name, "jet.phi_tilde=0.7");
+  EXPECT_EQ(pr.groups[0].name, "all");
+  EXPECT_EQ(pr.cases[0].runs, (std::vector<std::size_t>{0, 1}));
+  // The fit is over both cases' pooled bins; eta_star_fit takes its a.
+  std::vector<FitPoint> pts;
+  append_fit_points(derive_profiles(su, {r1, r2}), pts);
+  append_fit_points(derive_profiles(su, {r3}), pts);
+  ASSERT_GE(pts.size(), 4u);
+  const MuIFit fit = fit_mu_I(pts);
+  EXPECT_EQ(pr.groups[0].fit.a, fit.a);
+  EXPECT_EQ(pr.groups[0].fit.n_points, fit.n_points);
+  const Profiles want = derive_profiles(su, {r1, r2}, fit.a);
+  for (const auto& f : profile_fields()) {
+    EXPECT_TRUE(same((pr.cases[0].profiles.*f.member).value, (want.*f.member).value)) << f.name;
+    EXPECT_TRUE(same((pr.cases[0].profiles.*f.member).err, (want.*f.member).err)) << f.name;
+  }
+  // A friction change makes a second fit group.
+  runs.push_back({"d", run_config({"jet.seed=1", "jet.phi_tilde=0.5", "contact.mu=0"}), {su, r1, "ok"}});
+  const PooledRuns pr2 = pool_cases(runs);
+  ASSERT_EQ(pr2.groups.size(), 2u);
+  std::set<std::string> names;
+  for (const auto& c : pr2.cases) names.insert(c.name);
+  EXPECT_TRUE(names.count("contact.mu=0.0__jet.phi_tilde=0.5") || names.count("contact.mu=0__jet.phi_tilde=0.5"))
+      << *names.begin();
+}
+
+TEST(Report, AnalysePrintsTablesAndFits) {
+  h5::quiet_errors();
+  const AnalysisSetup su = report_setup();
+  const auto a = write_run("run_a", run_config({"jet.seed=1"}), sheared_run(su, 1), su);
+  const auto b = write_run("run_b", run_config({"jet.seed=2"}), sheared_run(su, 2), su);
+  AnalysisSetup empty = su;
+  empty.window_end = -1;
+  const auto c = write_run("run_c", run_config({"jet.seed=1", "jet.phi_tilde=0.9"}), Analyser(empty).raw(), empty);
+  std::ostringstream out, err;
+  ASSERT_EQ(analyse_files({a, b, c}, out, err), 0) << err.str();
+  const std::string o = out.str();
+  EXPECT_NE(o.find("case jet.phi_tilde=0.5"), std::string::npos) << o;
+  EXPECT_NE(o.find("2 runs (jet.seed 1, 2)"), std::string::npos) << o;
+  EXPECT_NE(o.find("SD/sqrt(2) over the runs"), std::string::npos) << o;
+  EXPECT_NE(o.find("averaging window empty"), std::string::npos) << o;
+  EXPECT_NE(o.find("fit group all"), std::string::npos) << o;
+  EXPECT_NE(o.find("sqrt(T_g/m)"), std::string::npos) << o;
+  EXPECT_NE(o.find("mu_0 = "), std::string::npos) << o;
+  // The same run twice is used once.
+  std::ostringstream out2, err2;
+  ASSERT_EQ(analyse_files({a, a}, out2, err2), 0);
+  EXPECT_NE(err2.str().find("repeats a run"), std::string::npos);
+  EXPECT_NE(out2.str().find("1 run (jet.seed 1)"), std::string::npos) << out2.str();
+}
+
+TEST(Report, ReadsCombinedFiles) {
+  h5::quiet_errors();
+  const AnalysisSetup su = report_setup();
+  const Profiles p = derive_profiles(su, {sheared_run(su, 1), sheared_run(su, 2)});
+  const std::string path = temp_file("combined");
+  {
+    auto f = h5::File::create(path);
+    f.attr("schema_version", std::int64_t{1});
+    auto g = f.group("cases/jet.phi_tilde=0.5/profiles");
+    write_profiles(g, p, true);
+    auto fit = f.group("fits/all");
+    MuIFit m;
+    m.a = 0.24, m.a_err = 0.01, m.n_points = 6;
+    write_fit(fit, m);
+  }
+  {
+    auto f = h5::File::open_read(path);
+    const Profiles back = read_profiles(f.open_group("cases/jet.phi_tilde=0.5/profiles"));
+    EXPECT_TRUE(same(back.P.err_block, p.P.err_block));
+    EXPECT_EQ(back.runs, 2);
+  }
+  std::ostringstream out, err;
+  ASSERT_EQ(analyse_files({path}, out, err), 0) << err.str();
+  EXPECT_NE(out.str().find("case jet.phi_tilde=0.5"), std::string::npos) << out.str();
+  EXPECT_NE(out.str().find("fit group all"), std::string::npos) << out.str();
+  EXPECT_NE(out.str().find("a = 0.240(10)"), std::string::npos) << out.str();
+}
+
+TEST(Report, BadFilesAreNamedAndExitTwo) {
+  h5::quiet_errors();
+  const std::string missing = temp_file("does_not_exist");
+  std::remove(missing.c_str());
+  const std::string text = temp_file("text");
+  std::ofstream(text) << "not hdf5\n";
+  const std::string bare = temp_file("bare");
+  h5::File::create(bare).close();
+  const std::string future = temp_file("future");
+  {
+    auto f = h5::File::create(future);
+    f.attr("schema_version", std::int64_t{2});
+  }
+  for (const auto& file : {missing, text, bare, future}) {
+    std::ostringstream out, err;
+    EXPECT_EQ(analyse_files({file}, out, err), 2) << file;
+    EXPECT_NE(err.str().find(file), std::string::npos) << err.str();
+    EXPECT_TRUE(out.str().empty());
+  }
+  std::ostringstream out, err;
+  analyse_files({future}, out, err);
+  EXPECT_NE(err.str().find("schema_version 2"), std::string::npos) << err.str();
+  analyse_files({bare}, out, err);
+  EXPECT_NE(err.str().find("/analysis"), std::string::npos) << err.str();
+  // One bad file among good ones: still 2, and nothing printed.
+  const AnalysisSetup su = report_setup();
+  const auto good = write_run("good", run_config({}), sheared_run(su, 4), su);
+  std::ostringstream o3, e3;
+  EXPECT_EQ(analyse_files({good, missing}, o3, e3), 2);
+  EXPECT_TRUE(o3.str().empty());
+  EXPECT_EQ(analyse_files({}, o3, e3), 2);
 }
 
 }  // namespace
