@@ -30,7 +30,9 @@ endif()
 
 add_library(granjet_kernels INTERFACE)
 target_include_directories(granjet_kernels INTERFACE ${PROJECT_SOURCE_DIR})
-target_link_libraries(granjet_kernels INTERFACE xsimd)
+# Debian's xsimd target drags in an xtl link dependency that is not installed;
+# xsimd is header-only, so take its include directories only.
+target_include_directories(granjet_kernels INTERFACE $<TARGET_PROPERTY:xsimd,INTERFACE_INCLUDE_DIRECTORIES>)
 
 file(GLOB GRANJET_ENGINE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/engine/*.cpp)
 add_library(granjet_engine STATIC ${GRANJET_ENGINE_SOURCES})
@@ -41,6 +43,7 @@ target_link_libraries(granjet_engine PUBLIC granjet_kernels OpenMP::OpenMP_CXX
 
 add_executable(granjet apps/granjet.cpp)
 target_link_libraries(granjet PRIVATE granjet_engine CLI11::CLI11)
+target_compile_definitions(granjet PRIVATE GRANJET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 install(TARGETS granjet RUNTIME DESTINATION bin)
 install(PROGRAMS apps/granjet_plot.py DESTINATION share/granjet)
 

@@ -51,8 +51,9 @@ std::string plot_script() {
   namespace fs = std::filesystem;
   std::error_code ec;
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  for (const fs::path& p : {exe.parent_path() / "../share/granjet/granjet_plot.py",
-                            fs::path(GRANJET_SOURCE_DIR) / "apps/granjet_plot.py"})
+  const fs::path candidates[] = {exe.parent_path() / "../share/granjet/granjet_plot.py",
+                                 fs::path(GRANJET_SOURCE_DIR) / "apps/granjet_plot.py"};
+  for (const fs::path& p : candidates)
     if (fs::exists(p, ec)) return p.string();
   return {};
 }

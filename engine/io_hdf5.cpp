@@ -201,6 +201,7 @@ std::string Node::attr_string(const std::string& name) const {
     char* p = nullptr;
     Handle mt(H5Tcopy(H5T_C_S1), H5Tclose);
     H5Tset_size(mt.id(), H5T_VARIABLE);
+    H5Tset_cset(mt.id(), H5Tget_cset(ft.id()));  // HDF5 converts no ASCII <-> UTF-8
     check(H5Aread(a.id(), mt.id(), &p), "read attr " + name);
     std::string s = p ? p : "";
     H5free_memory(p);
@@ -209,6 +210,7 @@ std::string Node::attr_string(const std::string& name) const {
   std::size_t n = H5Tget_size(ft.id());
   std::vector<char> buf(n + 1, '\0');
   auto mt = string_type(n);
+  H5Tset_cset(mt.id(), H5Tget_cset(ft.id()));
   check(H5Aread(a.id(), mt.id(), buf.data()), "read attr " + name);
   return std::string(buf.data());
 }
@@ -229,7 +231,9 @@ std::vector<std::string> Node::attr_strings(const std::string& name) const {
   Handle space(H5Aget_space(a.id()), H5Sclose);
   const hssize_t n = H5Sget_simple_extent_npoints(space.id());
   std::vector<char*> ptrs(std::size_t(std::max<hssize_t>(n, 0)), nullptr);
+  Handle ft(H5Aget_type(a.id()), H5Tclose);
   auto mt = vstring_type();
+  H5Tset_cset(mt.id(), H5Tget_cset(ft.id()));
   if (n > 0) check(H5Aread(a.id(), mt.id(), ptrs.data()), "read attr " + name);
   std::vector<std::string> out;
   for (char* p : ptrs) {

@@ -51,8 +51,10 @@ class TempDir {
 
 // A small jet that reaches the target, spreads and loses grains within t = 30.
 const std::string kSmallJet =
-    "--preset rheology --set jet.grains=2000 --set jet.diameter=8 --set target.diameter=12 "
+    "run --preset rheology --set jet.grains=2000 --set jet.diameter=8 --set target.diameter=12 "
     "--set run.t_max=30 --set output.snapshot_every=10 --set output.checkpoint_every=0 --quiet ";
+// One thread unless a test is about threads: ctest runs tests side by side on 2 cores.
+const std::string kOneThread = "--threads 1 ";
 
 void expect_same_datasets(const std::string& a, const std::string& b, const std::vector<std::string>& names) {
   auto fa = File::open_read(a), fb = File::open_read(b);
@@ -74,7 +76,7 @@ const std::vector<std::string> kCompared = {
 TEST(EndToEnd, SmallJetConservesGrainsAndMomentum) {
   TempDir dir;
   const auto out = dir / "small.h5";
-  const auto p = run(kSmallJet + "--output " + out);
+  const auto p = run(kSmallJet + kOneThread + "--output " + out);
   ASSERT_EQ(p.status, 0) << p.output;
   auto f = File::open_read(out);
   EXPECT_EQ(f.attr_string("status"), "complete");
@@ -101,7 +103,7 @@ TEST(EndToEnd, SmallJetConservesGrainsAndMomentum) {
   std::string xdmf((std::istreambuf_iterator<char>(x)), std::istreambuf_iterator<char>());
   EXPECT_NE(xdmf.find("small.h5:/snapshots/000000/x"), std::string::npos);
   EXPECT_NE(xdmf.find("small.h5:/final/x"), std::string::npos);
-  EXPECT_TRUE(f.exists("snapshots/000003/x"));
+  EXPECT_TRUE(f.exists("snapshots/000002/x"));  // t = 0, 10, 20
 }
 
 TEST(EndToEnd, OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical) {
@@ -116,14 +118,14 @@ TEST(EndToEnd, OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical) {
 TEST(EndToEnd, CompleteOutputIsNotRunAgainAndOtherOutputIsRefused) {
   TempDir dir;
   const auto out = dir / "a.h5";
-  ASSERT_EQ(run(kSmallJet + "--set run.t_max=3 --output " + out).status, 0);
-  const auto again = run(kSmallJet + "--set run.t_max=3 --output " + out);
+  ASSERT_EQ(run(kSmallJet + kOneThread + "--set run.t_max=3 --output " + out).status, 0);
+  const auto again = run(kSmallJet + kOneThread + "--set run.t_max=3 --output " + out);
   EXPECT_EQ(again.status, 0);
-  const auto other = run(kSmallJet + "--set run.t_max=4 --output " + out);
+  const auto other = run(kSmallJet + kOneThread + "--set run.t_max=4 --output " + out);
   EXPECT_EQ(other.status, 2);
   EXPECT_NE(other.output.find(out), std::string::npos) << other.output;
   EXPECT_NE(other.output.find("--overwrite"), std::string::npos) << other.output;
-  EXPECT_EQ(run(kSmallJet + "--set run.t_max=4 --overwrite --output " + out).status, 0);
+  EXPECT_EQ(run(kSmallJet + kOneThread + "--set run.t_max=4 --overwrite --output " + out).status, 0);
   auto f = File::open_read(out);
   EXPECT_NEAR(f.open_group("constants").attr_double("t_max"), 4.0, 1e-12);
 }
@@ -131,11 +133,12 @@ TEST(EndToEnd, CompleteOutputIsNotRunAgainAndOtherOutputIsRefused) {
 TEST(EndToEnd, InterruptedRunResumesToTheSameDatasets) {
   TempDir dir;
   const auto ref = dir / "ref.h5";
-  ASSERT_EQ(run(kSmallJet + "--set run.t_max=12 --output " + ref).status, 0);
+  const std::string jet = kSmallJet + "--threads 1 --set jet.grains=600 --set run.t_max=200 ";
+  ASSERT_EQ(run(jet + "--output " + ref).status, 0);
   // Interrupt with SIGINT once a checkpoint exists, then rerun the same command.
   const auto out = dir / "res.h5";
-  const std::string args = kSmallJet + "--set run.t_max=12 --set output.checkpoint_every=2 --output " + out;
-  const std::string cmd = "timeout -s INT 2 " + std::string(GRANJET_BINARY) + " " + args + " >/dev/null 2>&1";
+  const std::string args = jet + "--set output.checkpoint_every=5 --output " + out;
+  const std::string cmd = "timeout --preserve-status -s INT 1 " + std::string(GRANJET_BINARY) + " " + args + " >/dev/null 2>&1";
   const int st = std::system(cmd.c_str());
   const int code = WEXITSTATUS(st);
   if (code == 0) GTEST_SKIP() << "the run finished before the signal; machine too fast for this test";
@@ -190,9 +193,9 @@ TEST(EndToEnd, BadInputExitsTwoNamingTheKeyAndWritesNothing) {
 TEST(EndToEnd, InitialSnapshotContinuesFromItsTime) {
   TempDir dir;
   const auto first = dir / "first.h5";
-  ASSERT_EQ(run(kSmallJet + "--set run.t_max=5 --output " + first).status, 0);
+  ASSERT_EQ(run(kSmallJet + kOneThread + "--set run.t_max=5 --output " + first).status, 0);
   const auto next = dir / "next.h5";
-  const auto p = run("run --quiet --set target.diameter=12 --set run.t_max=6 --initial " + first + " --output " + next);
+  const auto p = run("run --quiet --threads 1 --set target.diameter=12 --set run.t_max=6 --initial " + first + " --output " + next);
   ASSERT_EQ(p.status, 0) << p.output;
   auto f = File::open_read(next);
   const auto t = f.read_double("timeseries/t");
