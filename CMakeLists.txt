@@ -41,6 +41,14 @@ target_compile_definitions(granjet_engine PUBLIC GRANJET_VERSION="${PROJECT_VERS
 target_link_libraries(granjet_engine PUBLIC granjet_kernels OpenMP::OpenMP_CXX
   Eigen3::Eigen toml11::toml11 ${HDF5_C_LIBRARIES})
 
+# Open MPI is optional: without it `granjet ensemble` runs locally and as a job array.
+find_package(MPI COMPONENTS C)
+if(MPI_C_FOUND)
+  target_link_libraries(granjet_engine PUBLIC MPI::MPI_C)
+  # OMPI_SKIP_MPICXX: the C API only, without the deprecated C++ bindings.
+  target_compile_definitions(granjet_engine PUBLIC GRANJET_HAVE_MPI=1 OMPI_SKIP_MPICXX=1)
+endif()
+
 add_executable(granjet apps/granjet.cpp)
 target_link_libraries(granjet PRIVATE granjet_engine CLI11::CLI11)
 target_compile_definitions(granjet PRIVATE GRANJET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -14,6 +14,7 @@
 
 #include "engine/config.hpp"
 #include "engine/derived.hpp"
+#include "engine/ensemble.hpp"
 #include "engine/errors.hpp"
 #include "engine/report.hpp"
 #include "engine/runner.hpp"
@@ -94,7 +95,7 @@ int main(int argc, char** argv) {
 
   ConfigArgs run_args;
   std::string output, initial, initial_group = "/final";
-  bool overwrite = false, quiet = false;
+  bool overwrite = false, quiet = false, no_table = false;
   auto* run = app.add_subcommand("run", "run one jet impact and write its HDF5 file");
   add_config_options(run, run_args);
   run->add_option("--initial", initial, "start from the grains of a snapshot (HDF5)");
@@ -102,6 +103,19 @@ int main(int argc, char** argv) {
   run->add_option("--output", output, "run file (default: output.file)");
   run->add_flag("--overwrite", overwrite, "replace an existing output and start afresh");
   run->add_flag("--quiet", quiet, "no progress and no summary");
+  run->add_flag("--no-table", no_table, "no near-wall table after the summary (ensembles)");
+
+  EnsembleOptions ens;
+  auto* ensemble = app.add_subcommand("ensemble", "run a sweep of runs (resumable), under mpirun or as a job array");
+  ensemble->add_option("sweep", ens.sweep_file, "sweep file (TOML, SPEC §11)")->required();
+  ensemble->add_option("--jobs", ens.jobs, "runs at a time (default: fill the cores)");
+  ensemble->add_option("--threads-per-run", ens.threads_per_run, "OpenMP threads of each run (default 1)");
+  ensemble->add_option("--output", ens.output_dir, "output directory (default: the sweep file's name)");
+  ensemble->add_option("--array-index", ens.array_index, "this task's index (default from SLURM_ARRAY_TASK_ID)");
+  ensemble->add_option("--array-count", ens.array_count, "number of tasks (default SLURM_ARRAY_TASK_COUNT)");
+  ensemble->add_flag("--merge", ens.merge, "write combined.h5 from the runs; exit 1 listing missing ones");
+  ensemble->add_flag("--dry-run", ens.dry_run, "list the runs and their state, run nothing");
+  ensemble->add_flag("--quiet", ens.quiet, "no progress");
 
   ConfigArgs info_args;
   auto* info = app.add_subcommand("info", "version, SIMD target, threads and derived constants");
@@ -139,13 +153,18 @@ int main(int argc, char** argv) {
       req.overwrite = overwrite;
       req.quiet = quiet;
       const RunResult r = run_simulation(req, std::cout, std::cerr);
-      if (r.exit_code == 0 && !quiet) {
+      if (r.exit_code == 0 && !quiet && !no_table) {
         std::cout << "\n";
         analyse_files({req.output}, std::cout, std::cerr);
       }
       return r.exit_code;
     }
     if (*info) return cmd_info(info_args);
+    if (*ensemble) {
+      std::error_code ec;
+      ens.self_exe = std::filesystem::read_symlink("/proc/self/exe", ec).string();
+      return run_ensemble(ens, std::cout, std::cerr);
+    }
     if (*analyse) return analyse_files(files, std::cout, std::cerr);
     if (*plot) {
       const std::string script = plot_script();

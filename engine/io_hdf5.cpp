@@ -186,9 +186,10 @@ void Node::attr(const std::string& name, std::int64_t value) {
 void Node::attr(const std::string& name, const std::vector<std::string>& values) {
   std::vector<const char*> ptrs;
   for (const auto& v : values) ptrs.push_back(v.c_str());
+  if (ptrs.empty()) ptrs.push_back("");  // HDF5 wants a buffer even for zero elements
   auto t = vstring_type();
   hsize_t n = values.size();
-  Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose);
+  Handle space(values.empty() ? H5Screate(H5S_NULL) : H5Screate_simple(1, &n, nullptr), H5Sclose);
   write_attr_raw(id(), name, t.id(), space.id(), ptrs.data());
 }
 bool Node::has_attr(const std::string& name) const { return H5Aexists(id(), name.c_str()) > 0; }

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -625,6 +626,9 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
   std::signal(SIGTERM, on_signal);
   g_signal = 0;
   const bool tty = ::isatty(2) != 0;
+  // A plain line every 30 s in a log; an ensemble asks its runs for more.
+  const char* every_env = std::getenv("GRANJET_PROGRESS_EVERY");
+  const double plain_every = every_env ? std::max(0.1, std::atof(every_env)) : 30.0;
   using clock = std::chrono::steady_clock;
   const auto t0 = clock::now();
   auto last_report = t0;
@@ -662,7 +666,7 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
       if (!req.quiet && (sim.step_index() & 63) == 0) {
         const auto now = clock::now();
         const double since = std::chrono::duration<double>(now - last_report).count();
-        if ((tty && since >= 0.5) || (!tty && since >= 30.0)) {
+        if ((tty && since >= 0.5) || (!tty && since >= plain_every)) {
           progress(false);
           last_report = now;
         }
