@@ -629,6 +629,10 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
   // A plain line every 30 s in a log; an ensemble asks its runs for more.
   const char* every_env = std::getenv("GRANJET_PROGRESS_EVERY");
   const double plain_every = every_env ? std::max(0.1, std::atof(every_env)) : 30.0;
+  // Testing hook: behave as if SIGINT arrived after this (local) step, so that
+  // tests can interrupt a run at exact, repeatable points.
+  const char* stop_env = std::getenv("GRANJET_INTERRUPT_AT_STEP");
+  const std::int64_t stop_at = stop_env ? std::atoll(stop_env) : -1;
   using clock = std::chrono::steady_clock;
   const auto t0 = clock::now();
   auto last_report = t0;
@@ -653,6 +657,7 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
       sim.step();
       if (der.checkpoint_stride > 0 && sim.global_step() % der.checkpoint_stride == 0 && !sim.done())
         write_checkpoint(ckpt, sim, acc, an, "running");
+      if (stop_at >= 0 && sim.step_index() == stop_at) g_signal = SIGINT;
       if (g_signal) {
         const int sig = g_signal;
         write_checkpoint(ckpt, sim, acc, an, "interrupted");

@@ -9,4 +9,5 @@ target_compile_definitions(granjet_tests PRIVATE
   GRANJET_BINARY="$<TARGET_FILE:granjet>"
   GRANJET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(granjet_tests granjet)
-gtest_discover_tests(granjet_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+gtest_discover_tests(granjet_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300
+  ENVIRONMENT "OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
