@@ -54,6 +54,7 @@ target_link_libraries(granjet PRIVATE granjet_engine CLI11::CLI11)
 target_compile_definitions(granjet PRIVATE GRANJET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 install(TARGETS granjet RUNTIME DESTINATION bin)
 install(PROGRAMS apps/granjet_plot.py DESTINATION share/granjet)
+install(DIRECTORY sweeps DESTINATION share/granjet)
 
 if(GRANJET_BUILD_TESTS)
   enable_testing()
