@@ -22,6 +22,7 @@
 #include <variant>
 
 #include "engine/errors.hpp"
+#include "engine/rheology.hpp"
 
 namespace granjet {
 namespace {
@@ -808,7 +809,7 @@ ContactConstants contact_constants(const Config& cfg) {
                                        : cfg.integration.dt_fraction.value_or(0.02) * t_c;
   double e_eff = e;
   if (cfg.analysis.e_eff) e_eff = *cfg.analysis.e_eff;
-  else if (c.mu > 0) e_eff = e - std::numbers::pi / 2 * c.mu + 4.5 * c.mu * c.mu;  // Jenkins & Zhang
+  else if (c.mu > 0) e_eff = effective_restitution(e, c.mu);  // Jenkins & Zhang (SPEC §9)
   return {e, t_c, omega, dt, e_eff};
 }
 

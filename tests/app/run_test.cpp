@@ -104,6 +104,18 @@ TEST(EndToEnd, SmallJetConservesGrainsAndMomentum) {
   EXPECT_NE(xdmf.find("small.h5:/snapshots/000000/x"), std::string::npos);
   EXPECT_NE(xdmf.find("small.h5:/final/x"), std::string::npos);
   EXPECT_TRUE(f.exists("snapshots/000002/x"));  // t = 0, 10, 20
+  // A real reader resolves every DataItem of the sidecar with its declared shape.
+  const std::string check = std::string("/usr/bin/python3 ") + GRANJET_SOURCE_DIR + "/tests/tools/check_xdmf.py " +
+                            (dir / "small.xdmf");
+  const auto xc = [&] {
+    Proc p{0, {}};
+    FILE* h = popen((check + " 2>&1").c_str(), "r");
+    char buf[1024];
+    while (std::size_t n = fread(buf, 1, sizeof buf, h)) p.output.append(buf, n);
+    p.status = pclose(h);
+    return p;
+  }();
+  EXPECT_EQ(xc.status, 0) << xc.output;
 }
 
 TEST(EndToEnd, OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical) {
