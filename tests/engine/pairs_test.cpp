@@ -1,0 +1,450 @@
+// The pair list of DESIGN.md step 1 (Neighbours::rebuild): equal to a brute
+// force search, canonical, with ordered incidences; contact history carried
+// by ids; forces independent of the skin; bitwise determinism across thread
+// counts and kernel paths.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <map>
+#include <set>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "engine/jet.hpp"
+#include "engine/neighbours.hpp"
+#include "engine/simulation.hpp"
+#include "engine/target.hpp"
+#include "tests/scenes/scenes.hpp"
+
+namespace granjet {
+namespace {
+
+using scenes::V3;
+using IdPair = std::pair<std::uint32_t, std::uint32_t>;
+
+/// A store with the walls in slots [0, n_wall) (ids after the grains', as in
+/// SPEC §6) and the grains after them, grain ids a permutation of 0..n-1 so
+/// that the input order is not the id order.
+ParticleStore make_store(const std::vector<V3>& walls, const std::vector<V3>& grains, std::uint64_t seed) {
+  ParticleStore ps;
+  ps.n_wall = walls.size();
+  ps.resize(walls.size() + grains.size());
+  std::vector<std::uint32_t> ids(grains.size());
+  for (std::size_t k = 0; k < ids.size(); ++k) ids[k] = std::uint32_t(k);
+  SplitMix64 rng(seed);
+  for (std::size_t k = ids.size(); k > 1; --k) std::swap(ids[k - 1], ids[rng.bounded(k)]);
+  for (std::size_t w = 0; w < walls.size(); ++w) {
+    ps.id[w] = std::uint32_t(grains.size() + w);
+    ps.x[w] = walls[w][0], ps.y[w] = walls[w][1], ps.z[w] = walls[w][2];
+  }
+  for (std::size_t g = 0; g < grains.size(); ++g) {
+    const std::size_t s = walls.size() + g;
+    ps.id[s] = ids[g];
+    ps.x[s] = grains[g][0], ps.y[s] = grains[g][1], ps.z[s] = grains[g][2];
+  }
+  return ps;
+}
+
+std::vector<V3> random_grains(std::size_t n, double box, std::uint64_t seed) {
+  scenes::Uniform u(seed);
+  std::vector<V3> out(n);
+  for (auto& p : out) p = {u.in(0, box), u.in(0, box), u.in(0, box)};
+  return out;
+}
+
+/// Every pair of live particles closer than d + skin, except wall-wall, as
+/// (smaller id, larger id), by an O(N^2) search with the same arithmetic.
+std::set<IdPair> brute_force(const ParticleStore& ps, double skin) {
+  const double rc = 1.0 + skin, rc2 = rc * rc;
+  std::set<IdPair> out;
+  for (std::size_t a = 0; a < ps.size(); ++a)
+    for (std::size_t b = a + 1; b < ps.size(); ++b) {
+      if (!ps.alive[a] || !ps.alive[b]) continue;
+      if (a < ps.n_wall && b < ps.n_wall) continue;
+      const double dx = ps.x[a] - ps.x[b], dy = ps.y[a] - ps.y[b], dz = ps.z[a] - ps.z[b];
+      if (dx * dx + dy * dy + dz * dz < rc2) out.insert({std::min(ps.id[a], ps.id[b]), std::max(ps.id[a], ps.id[b])});
+    }
+  return out;
+}
+
+/// The pair list equals the brute-force set, each pair canonical and listed
+/// once, and each slot's incidences list its pairs, ordered by partner id.
+void expect_valid_pair_list(const ParticleStore& ps, const PairList& pl, double skin, const char* what) {
+  SCOPED_TRACE(what);
+  std::set<IdPair> listed;
+  for (std::size_t p = 0; p < pl.size(); ++p) {
+    const std::uint32_t a = ps.id[pl.i[p]], b = ps.id[pl.j[p]];
+    ASSERT_LT(a, b) << "pair " << p << " is not canonical (id of i < id of j)";
+    ASSERT_TRUE(listed.insert({a, b}).second) << "pair (" << a << ", " << b << ") listed twice";
+  }
+  const std::set<IdPair> expect = brute_force(ps, skin);
+  EXPECT_EQ(listed.size(), expect.size());
+  std::vector<IdPair> missing, extra;
+  std::set_difference(expect.begin(), expect.end(), listed.begin(), listed.end(), std::back_inserter(missing));
+  std::set_difference(listed.begin(), listed.end(), expect.begin(), expect.end(), std::back_inserter(extra));
+  EXPECT_TRUE(missing.empty()) << missing.size() << " pairs missing, e.g. (" << (missing.empty() ? 0 : missing[0].first)
+                               << ", " << (missing.empty() ? 0 : missing[0].second) << ")";
+  EXPECT_TRUE(extra.empty()) << extra.size() << " pairs beyond d + skin or wall-wall";
+
+  ASSERT_EQ(pl.inc_start.size(), ps.size() + 1);
+  ASSERT_EQ(pl.inc.size(), 2 * pl.size());
+  std::vector<int> seen(pl.size(), 0);
+  for (std::size_t s = 0; s < ps.size(); ++s) {
+    std::int64_t last = -1;
+    for (std::uint32_t e = pl.inc_start[s]; e < pl.inc_start[s + 1]; ++e) {
+      const std::uint32_t p = pl.inc[e] >> 1;
+      const bool as_j = pl.inc[e] & 1u;
+      ASSERT_LT(p, pl.size());
+      ASSERT_EQ(as_j ? pl.j[p] : pl.i[p], s) << "incidence of slot " << s << " names another slot";
+      const std::uint32_t partner = ps.id[as_j ? pl.i[p] : pl.j[p]];
+      ASSERT_GT(std::int64_t(partner), last) << "incidences of slot " << s << " not ordered by partner id";
+      last = partner;
+      seen[p] += as_j ? 2 : 1;
+    }
+  }
+  for (std::size_t p = 0; p < pl.size(); ++p) ASSERT_EQ(seen[p], 3) << "pair " << p << " not listed once as i and once as j";
+}
+
+std::size_t slot_of_id(const ParticleStore& ps, std::uint32_t id) {
+  return std::size_t(std::find(ps.id.begin(), ps.id.end(), id) - ps.id.begin());
+}
+
+/// The grains' ids in slot order.
+std::vector<std::uint32_t> slot_ids(const ParticleStore& ps) { return {ps.id.begin() + long(ps.n_wall), ps.id.end()}; }
+
+TEST(PairList, EqualsBruteForceOnRandomGrainsForEverySkin) {
+  for (double skin : {0.05, 0.3, 1.0}) {
+    ParticleStore ps = make_store({}, random_grains(1500, 14.0, 1), 2);
+    const auto ids_before = slot_ids(ps);
+    PairList pl;
+    Neighbours nb(1.0, skin);
+    nb.rebuild(ps, pl);
+    EXPECT_NE(slot_ids(ps), ids_before) << "the Morton sort did not reorder anything";
+    expect_valid_pair_list(ps, pl, skin, ("random, skin " + std::to_string(skin)).c_str());
+    EXPECT_GT(pl.size(), 1000u);
+  }
+}
+
+TEST(PairList, EqualsBruteForceOnJetOverTarget) {
+  // The cone geometry with its bottom layer 1.05 d above the wall plane, so
+  // that grain-wall candidates exist; wall-wall pairs must not be listed.
+  const auto grains = jet_positions(4.5, 0.5, 1200, 3, 1.05);
+  const TargetLayout t = build_target(3.6);
+  ParticleStore ps = make_store(t.r0, grains, 4);
+  PairList pl;
+  Neighbours nb(1.0, 0.3);
+  nb.rebuild(ps, pl);
+  expect_valid_pair_list(ps, pl, 0.3, "jet over target");
+  std::size_t grain_wall = 0;
+  for (std::size_t p = 0; p < pl.size(); ++p) grain_wall += pl.j[p] < ps.n_wall;
+  EXPECT_GT(grain_wall, 10u) << "no grain-wall candidates exercised";
+  for (std::size_t w = 0; w < ps.n_wall; ++w) EXPECT_EQ(ps.id[w], grains.size() + w) << "walls never move in memory";
+}
+
+TEST(PairList, SortIsIndependentOfThePreviousSlotOrder) {
+  // The same particles in two different slot orders give the same slots and
+  // the same pair list: ties in the Morton key are broken by id.
+  const auto pts = random_grains(800, 10.0, 5);
+  ParticleStore a = make_store({}, pts, 6), b = make_store({}, pts, 6);
+  // Reverse b's slots (same id -> position map).
+  std::vector<std::uint32_t> rev(b.n_grain_slots());
+  for (std::size_t k = 0; k < rev.size(); ++k) rev[k] = std::uint32_t(rev.size() - 1 - k);
+  b.permute_grains(rev);
+  ASSERT_NE(slot_ids(a), slot_ids(b));
+  PairList pa, pb;
+  Neighbours na(1.0, 0.3), nb(1.0, 0.3);
+  na.rebuild(a, pa);
+  nb.rebuild(b, pb);
+  EXPECT_EQ(slot_ids(a), slot_ids(b));
+  EXPECT_EQ(pa.i, pb.i);
+  EXPECT_EQ(pa.j, pb.j);
+  // A second rebuild of the sorted store changes nothing.
+  const auto ids = slot_ids(a);
+  const auto pi = pa.i, pj = pa.j;
+  na.rebuild(a, pa);
+  EXPECT_EQ(slot_ids(a), ids);
+  EXPECT_EQ(pa.i, pi);
+  EXPECT_EQ(pa.j, pj);
+  expect_valid_pair_list(a, pa, 0.3, "rebuilt after sorting");
+}
+
+TEST(PairList, EqualsBruteForceAfterGridGrowth) {
+  ParticleStore ps = make_store({}, random_grains(1000, 10.0, 7), 8);
+  PairList pl;
+  Neighbours nb(1.0, 0.3);
+  nb.rebuild(ps, pl);
+  expect_valid_pair_list(ps, pl, 0.3, "before growth");
+  const auto cells_before = nb.cells();
+  // Send every tenth grain far away (some in small groups that still touch),
+  // and spread the rest 3-fold.
+  scenes::Uniform u(9);
+  for (std::size_t s = 0; s < ps.size(); ++s) {
+    if (s % 10 == 0) {
+      const double k = double(s % 7);
+      ps.x[s] = 400.0 + 0.9 * k + 1e-3 * u(), ps.y[s] = -250.0 + 0.5 * double(s % 3), ps.z[s] = 1000.0 * double(s % 2);
+    } else {
+      ps.x[s] *= 3.0, ps.y[s] *= 3.0, ps.z[s] *= 3.0;
+    }
+  }
+  nb.rebuild(ps, pl);
+  expect_valid_pair_list(ps, pl, 0.3, "after growth");
+  EXPECT_GT(nb.cells(), cells_before) << "the grid did not grow";
+}
+
+TEST(PairList, RebuildCarriesEveryFieldWithItsId) {
+  ParticleStore ps = make_store(build_target(2.0).r0, random_grains(300, 8.0, 10), 11);
+  auto value = [](std::uint32_t id, int field) { return 1000.0 * field + id + 0.25; };
+  auto fill = [&](ParticleStore& p) {
+    int f = 0;
+    p.for_each_double_field([&](StaggeredArray& a) {
+      if (f >= 3) {  // x, y, z decide the order; every other field is a label
+        for (std::size_t s = 0; s < p.size(); ++s) a[s] = value(p.id[s], f);
+      }
+      ++f;
+    });
+  };
+  fill(ps);
+  std::map<std::uint32_t, V3> where;
+  for (std::size_t s = 0; s < ps.size(); ++s) where[ps.id[s]] = {ps.x[s], ps.y[s], ps.z[s]};
+  PairList pl;
+  Neighbours nb(1.0, 0.3);
+  nb.rebuild(ps, pl);
+  int f = 0;
+  ps.for_each_double_field([&](StaggeredArray& a) {
+    for (std::size_t s = 0; s < ps.size(); ++s) {
+      const std::uint32_t id = ps.id[s];
+      if (f < 3) ASSERT_EQ(a[s], where[id][std::size_t(f)]) << "position of id " << id;
+      else if (f >= 24) ASSERT_EQ(a[s], where[id][std::size_t(f - 24)]) << "reference position of id " << id;
+      else ASSERT_EQ(a[s], value(id, f)) << "field " << ParticleStore::double_field_names()[std::size_t(f)] << " of id " << id;
+    }
+    ++f;
+  });
+}
+
+/// Fake history of pair (a, b), never zero.
+V3 history_of(std::uint32_t a, std::uint32_t b) { return {1e-3 * a + 1e-6, -1e-3 * b, 1e-7 * (a + b) + 1e-9}; }
+
+TEST(PairList, HistorySurvivesRebuildKeyedByIds) {
+  const InitialGrains g = scenes::fcc_cluster(200, 0.99, 0.01, 0, 0, 12);
+  std::vector<V3> pts(g.x.begin(), g.x.end());
+  ParticleStore ps = make_store({}, pts, 13);
+  PairList pl;
+  Neighbours nb(1.0, 0.3);
+  nb.rebuild(ps, pl);
+  // As a contact pass would: touching pairs carry a history; one grain is
+  // removed (its pairs no longer live), whose history must not survive.
+  const std::uint32_t removed_id = 17;
+  std::set<IdPair> touching;
+  for (std::size_t p = 0; p < pl.size(); ++p) {
+    const std::uint32_t i = pl.i[p], j = pl.j[p];
+    const double dx = ps.x[i] - ps.x[j], dy = ps.y[i] - ps.y[j], dz = ps.z[i] - ps.z[j];
+    if (dx * dx + dy * dy + dz * dz >= 1.0) continue;
+    const std::uint32_t a = ps.id[i], b = ps.id[j];
+    pl.touch[p] = 1;
+    pl.touching.push_back(std::uint32_t(p));
+    const V3 h = history_of(a, b);
+    pl.dtx[p] = h[0], pl.dty[p] = h[1], pl.dtz[p] = h[2];
+    if (a == removed_id || b == removed_id) pl.live[p] = 0;
+    else touching.insert({a, b});
+  }
+  ASSERT_GT(touching.size(), 300u);
+  ps.alive[slot_of_id(ps, removed_id)] = 0;
+  // Move everything by a fraction of a cell: the Morton order changes.
+  const auto ids_before = slot_ids(ps);
+  for (std::size_t s = 0; s < ps.size(); ++s) ps.x[s] += 0.61, ps.y[s] += 0.37, ps.z[s] -= 0.83;
+  nb.rebuild(ps, pl);
+  EXPECT_NE(slot_ids(ps), ids_before) << "the slots did not change: the test would not test keying by ids";
+  EXPECT_EQ(ps.n_grain_slots(), 199u) << "the removed grain is still stored";
+  std::size_t carried = 0;
+  for (std::size_t p = 0; p < pl.size(); ++p) {
+    const std::uint32_t a = ps.id[pl.i[p]], b = ps.id[pl.j[p]];
+    ASSERT_NE(a, removed_id);
+    ASSERT_NE(b, removed_id);
+    const bool had = touching.count({a, b}) != 0;
+    const V3 h = had ? history_of(a, b) : V3{0, 0, 0};
+    ASSERT_EQ(pl.dtx[p], h[0]) << "pair (" << a << ", " << b << ")";
+    ASSERT_EQ(pl.dty[p], h[1]);
+    ASSERT_EQ(pl.dtz[p], h[2]);
+    ASSERT_EQ(bool(pl.touch[p]), had) << "a carried history must be marked touching (erased if it separated)";
+    carried += had;
+  }
+  EXPECT_EQ(carried, touching.size());
+  expect_valid_pair_list(ps, pl, 0.3, "after history carry");
+}
+
+// --- the step loop ---------------------------------------------------------
+
+TEST(StickingContact, ForcesAreTheSameWhateverTheSkin) {
+  // A soft contact (k_n = 5: t_c = 1, 200 steps at dt = 0.005 t_c) pressed at
+  // 0.05 and sheared at 0.005 while the pair moves fast (|V| = 3.2), so that
+  // it is rebuilt every other step with skin 0.05 and every ~60 with skin 1;
+  // spectator grains change the Morton order around it.
+  const scenes::ThreadCount one_thread(1);
+  std::vector<std::vector<V3>> forces;
+  std::vector<std::int64_t> rebuilds;
+  std::vector<std::int64_t> sticking_steps;
+  for (double skin : {0.05, 0.3, 1.0}) {
+    const Config cfg = scenes::config_without_target({"contact.k_n=5", "contact.eta_n=0.1", "contact.mu=0.5",
+                                                      "integration.dt_fraction=0.005", "run.steps=1000000",
+                                                      "neighbour.skin=" + std::to_string(skin)});
+    const Derived der = scenes::derived_for_initial(cfg);
+    InitialGrains g = scenes::two_grains({1.0, 0.0, 0.0}, {-0.05, 0.005, 0.002});
+    const V3 common{3.0, 1.0, 0.5};
+    for (auto& v : g.v)
+      for (int c = 0; c < 3; ++c) v[std::size_t(c)] += common[std::size_t(c)];
+    const InitialGrains spect = scenes::fcc_cluster(30, 1.3, 0.05, 1.0, 1.0, 14);
+    for (std::size_t k = 0; k < spect.id.size(); ++k) {
+      g.id.push_back(spect.id[k] + 2);
+      g.x.push_back({spect.x[k][0], spect.x[k][1] - 10.0, spect.x[k][2]});
+      g.v.push_back(spect.v[k]);
+      g.w.push_back(spect.w[k]);
+    }
+    Simulation sim(cfg, der, &g);
+    std::vector<V3> f;
+    std::int64_t stick = 0;
+    sim.set_observer([&](const Simulation& s) {
+      const ParticleStore& ps = s.particles();
+      const PairList& pl = s.pairs();
+      V3 fp{0, 0, 0};
+      for (std::uint32_t p : pl.touching)
+        if (ps.id[pl.i[p]] == 0 && ps.id[pl.j[p]] == 1) {
+          fp = {pl.fx[p], pl.fy[p], pl.fz[p]};
+          const double dx = ps.x[pl.i[p]] - ps.x[pl.j[p]], dy = ps.y[pl.i[p]] - ps.y[pl.j[p]],
+                       dz = ps.z[pl.i[p]] - ps.z[pl.j[p]];
+          const double r = std::sqrt(dx * dx + dy * dy + dz * dz);
+          const double fn = (fp[0] * dx + fp[1] * dy + fp[2] * dz) / r;
+          const double ft2 = fp[0] * fp[0] + fp[1] * fp[1] + fp[2] * fp[2] - fn * fn;
+          stick += std::sqrt(std::max(ft2, 0.0)) < 0.999 * cfg.contact.mu * std::fabs(fn);
+        }
+      f.push_back(fp);
+    });
+    const std::int64_t steps = std::llround(1.2 * der.contact.t_c / der.contact.dt);
+    for (std::int64_t k = 0; k < steps; ++k) sim.step();
+    forces.push_back(f);
+    rebuilds.push_back(sim.neighbours().rebuilds());
+    sticking_steps.push_back(stick);
+  }
+  EXPECT_GT(rebuilds[0], 100) << "skin 0.05 should rebuild about every other step";
+  EXPECT_LT(rebuilds[1], rebuilds[0]);
+  EXPECT_LT(rebuilds[2], rebuilds[1]);
+  RecordProperty("rebuilds", std::to_string(rebuilds[0]) + " " + std::to_string(rebuilds[1]) + " " +
+                                 std::to_string(rebuilds[2]));
+  RecordProperty("sticking_steps", std::to_string(sticking_steps[0]));
+  EXPECT_GT(sticking_steps[0], 150) << "the contact is not a long sticking one";
+  double fmax = 0;
+  for (const auto& v : forces[0]) fmax = std::max({fmax, std::fabs(v[0]), std::fabs(v[1]), std::fabs(v[2])});
+  ASSERT_GT(fmax, 0.0);
+  for (std::size_t s = 1; s < forces.size(); ++s) {
+    ASSERT_EQ(forces[s].size(), forces[0].size());
+    for (std::size_t k = 0; k < forces[0].size(); ++k)
+      for (int c = 0; c < 3; ++c)
+        ASSERT_NEAR(forces[s][k][std::size_t(c)], forces[0][k][std::size_t(c)], 1e-12 * fmax)
+            << "skin case " << s << ", step " << k << ", axis " << c;
+  }
+}
+
+TEST(ContactHistory, IsErasedWhenThePairSeparates) {
+  // An oblique frictional collision builds a tangential history; once r >= d
+  // the history is zero while the pair is still a candidate (SPEC §3).
+  const scenes::ThreadCount one_thread(1);
+  const Config cfg = scenes::config_without_target({"contact.mu=0.5", "run.steps=1000000"});
+  const Derived der = scenes::derived_for_initial(cfg);
+  const InitialGrains g = scenes::two_grains({1.001, -0.01, 0.0}, {-0.2, 0.1, 0.05}, {0, 0, 1}, {0, 0, -0.5});
+  Simulation sim(cfg, der, &g);
+  int touching_steps = 0, separated_steps = 0;
+  bool had_history = false;
+  sim.set_observer([&](const Simulation& s) {
+    const PairList& pl = s.pairs();
+    ASSERT_EQ(pl.size(), 1u) << "the pair left the candidate list: the test checks nothing";
+    const bool history = pl.dtx[0] != 0 || pl.dty[0] != 0 || pl.dtz[0] != 0;
+    if (pl.touch[0]) {
+      ++touching_steps;
+      had_history = had_history || history;
+    } else if (touching_steps > 0) {
+      ++separated_steps;
+      EXPECT_FALSE(history) << "history kept after separation, step " << s.step_index();
+    }
+  });
+  const std::int64_t steps = std::llround(2 * der.contact.t_c / der.contact.dt);
+  for (std::int64_t k = 0; k < steps && !::testing::Test::HasFatalFailure(); ++k) sim.step();
+  EXPECT_GT(touching_steps, 20);
+  EXPECT_GT(separated_steps, 10);
+  EXPECT_TRUE(had_history);
+}
+
+/// Every grain's x, v, w after `steps` steps, ordered by id.
+std::vector<double> final_state(const Config& cfg, const InitialGrains* g, int threads, std::int64_t steps) {
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(threads);
+  const Derived der = g ? scenes::derived_for_initial(cfg) : derive(cfg);
+  Simulation sim(cfg, der, g);
+  for (std::int64_t k = 0; k < steps; ++k) sim.step();
+  omp_set_num_threads(saved);
+  const ParticleStore& ps = sim.particles();
+  std::map<std::uint32_t, std::array<double, 9>> by_id;
+  for (std::size_t s = 0; s < ps.size(); ++s)
+    if (ps.alive[s])
+      by_id[ps.id[s]] = {ps.x[s], ps.y[s], ps.z[s], ps.vx[s], ps.vy[s], ps.vz[s], ps.wx[s], ps.wy[s], ps.wz[s]};
+  std::vector<double> out;
+  for (const auto& [id, v] : by_id) {
+    out.push_back(double(id));
+    out.insert(out.end(), v.begin(), v.end());
+  }
+  return out;
+}
+
+std::vector<std::string> kernel_choices() {
+  std::vector<std::string> k{"scalar", "auto"};
+  for (KernelPath p : available_kernel_paths())
+    if (p != KernelPath::Scalar) k.push_back(kernel_path_name(p));
+  return k;
+}
+
+void expect_bitwise_same_runs(const std::vector<std::string>& sets, bool with_initial) {
+  const InitialGrains g = scenes::fcc_cluster(100, 0.99, 0.01, 0.5, 2.0, 15);
+  std::vector<double> ref;
+  std::string ref_name;
+  for (const auto& kernel : kernel_choices())
+    for (int threads : {1, 2}) {
+      std::vector<std::string> all = sets;
+      all.push_back("run.kernel=\"" + kernel + "\"");
+      if (with_initial) {
+        const Config cfg = scenes::config_without_target(all);
+        const auto st = final_state(cfg, &g, threads, 500);
+        if (ref.empty()) ref = st, ref_name = kernel + "/1";
+        ASSERT_EQ(st.size(), ref.size());
+        EXPECT_EQ(std::memcmp(st.data(), ref.data(), st.size() * sizeof(double)), 0)
+            << kernel << " on " << threads << " threads differs from " << ref_name;
+      } else {
+        ConfigBuilder b;
+        b.preset("cone");
+        for (const auto& s : all) b.set(s);
+        const Config cfg = b.resolve();
+        const auto st = final_state(cfg, nullptr, threads, 500);
+        if (ref.empty()) ref = st, ref_name = kernel + "/1";
+        ASSERT_EQ(st.size(), ref.size()) << kernel << " on " << threads << " threads removed other grains";
+        EXPECT_EQ(std::memcmp(st.data(), ref.data(), st.size() * sizeof(double)), 0)
+            << kernel << " on " << threads << " threads differs from " << ref_name;
+      }
+    }
+}
+
+TEST(Determinism, ClusterIsBitwiseTheSameOnOneAndTwoThreadsAndEveryKernel) {
+  expect_bitwise_same_runs({"contact.mu=0.5", "run.steps=500"}, true);
+}
+
+TEST(Determinism, JetOnTargetIsBitwiseTheSameOnOneAndTwoThreadsAndEveryKernel) {
+  // Walls, tethers, bonds and grain-wall contacts too: a 300-grain cone jet
+  // starting 0.05 d above contact.
+  expect_bitwise_same_runs({"jet.grains=300", "jet.z_start=1.05", "run.steps=500"}, false);
+}
+
+}  // namespace
+}  // namespace granjet
