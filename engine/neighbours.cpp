@@ -31,7 +31,7 @@ std::size_t table_size_for(std::size_t n) {
 
 bool Neighbours::needs_rebuild(const ParticleStore& ps) const {
   const double lim2 = 0.25 * skin_ * skin_;
-  const std::size_t n = ps.size();
+  const std::size_t n = ps.n_active();
   const double *x = ps.x.data(), *y = ps.y.data(), *z = ps.z.data();
   const double *xr = ps.x_ref.data(), *yr = ps.y_ref.data(), *zr = ps.z_ref.data();
   const std::uint8_t* alive = ps.alive.data();
@@ -86,7 +86,7 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl) {
   }
   pl.touching.reserve(pl.size());
 
-  const std::size_t n = ps.size();
+  const std::size_t n = ps.size();  // the rigid tail too: its z_ref times its drift
   std::copy(ps.x.data(), ps.x.data() + n, ps.x_ref.data());
   std::copy(ps.y.data(), ps.y.data() + n, ps.y_ref.data());
   std::copy(ps.z.data(), ps.z.data() + n, ps.z_ref.data());
@@ -95,7 +95,7 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl) {
 
 void Neighbours::sort_and_bin(ParticleStore& ps) {
   const double cell = d_ + skin_;
-  const std::size_t n = ps.size();
+  const std::size_t n = ps.n_active();
   double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
                   std::numeric_limits<double>::infinity()};
   double hi[3] = {-lo[0], -lo[1], -lo[2]};
@@ -137,7 +137,7 @@ void Neighbours::sort_and_bin(ParticleStore& ps) {
     order_.push_back(it.slot - std::uint32_t(ps.n_wall));
     it.slot = std::uint32_t(ps.n_wall + order_.size() - 1);
   }
-  ps.permute_grains(order_);
+  ps.permute_grains(order_, ps.n_rigid);
 
   // Cells = runs of equal keys.
   cell_slots_.resize(items_.size());
@@ -244,6 +244,8 @@ void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl) {
     pl.inc[order_[pl.j[p]]++] = std::uint32_t(p) << 1 | 1u;
   }
   auto partner_id = [&](std::uint32_t e) { return ps.id[(e & 1u) ? pl.i[e >> 1] : pl.j[e >> 1]]; };
+  pl.inc_of_i.resize(np);
+  pl.inc_of_j.resize(np);
   for (std::size_t s = 0; s < n; ++s) {
     std::uint32_t* b = pl.inc.data() + pl.inc_start[s];
     std::uint32_t* e = pl.inc.data() + pl.inc_start[s + 1];
@@ -257,6 +259,10 @@ void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl) {
       }
       *c = v;
     }
+  }
+  for (std::size_t e = 0; e < 2 * np; ++e) {
+    const std::uint32_t v = pl.inc[e];
+    ((v & 1u) ? pl.inc_of_j : pl.inc_of_i)[v >> 1] = std::uint32_t(e);
   }
 }
 

@@ -23,6 +23,9 @@ struct PairList {
   // Incidences of each slot, ordered by partner id: the fixed-order gather.
   // Entry = pair index << 1 | (slot is j).
   std::vector<std::uint32_t> inc_start, inc;
+  // Position in inc of each pair's entry for i and for j: a touching pair sets
+  // these bits, and the gather walks only the set bits (DESIGN.md step 3).
+  std::vector<std::uint32_t> inc_of_i, inc_of_j;
 
   std::size_t size() const { return i.size(); }
 };
@@ -35,13 +38,15 @@ class Neighbours {
 
   /// Removes dead grains, sorts grains stably by (Morton code of their cell,
   /// id), rebuilds the grid over the occupied box and the pair list, carries
-  /// history by ids and resets the reference positions.
+  /// history by ids and resets the reference positions. The rigid tail
+  /// (ps.n_rigid slots) keeps its place and takes no part in the grid.
   void rebuild(ParticleStore& ps, PairList& pl);
 
   /// The incidence lists of pl over the slots of ps (also after a restore).
   void build_incidences(const ParticleStore& ps, PairList& pl);
 
-  /// True when any live particle moved more than skin/2 since the last rebuild.
+  /// True when any live particle of the active slots moved more than skin/2
+  /// since the last rebuild (a serial reference; the step fuses it into AB2).
   bool needs_rebuild(const ParticleStore& ps) const;
 
   std::int64_t rebuilds() const { return rebuilds_; }

@@ -19,7 +19,8 @@ const std::vector<const char*>& ParticleStore::double_field_names() {
   static const std::vector<const char*> names = {
       "x",        "y",        "z",        "vx",      "vy",      "vz",      "wx",      "wy",      "wz",
       "fx",       "fy",       "fz",       "tx",      "ty",      "tz",      "vx_prev", "vy_prev", "vz_prev",
-      "ax_prev",  "ay_prev",  "az_prev",  "alx_prev", "aly_prev", "alz_prev", "x_ref", "y_ref",   "z_ref"};
+      "ax_prev",  "ay_prev",  "az_prev",  "alx_prev", "aly_prev", "alz_prev", "x_ref", "y_ref",   "z_ref",
+      "rigid_slack"};
   return names;
 }
 
@@ -29,15 +30,16 @@ void ParticleStore::resize(std::size_t n) {
   alive.resize(n, 1);
 }
 
-void ParticleStore::permute_grains(std::span<const std::uint32_t> order) {
+void ParticleStore::permute_grains(std::span<const std::uint32_t> order, std::size_t tail) {
   // Scratch buffers keep their capacity, so a rebuild allocates nothing once warm.
-  const std::size_t m = order.size();
+  const std::size_t m = order.size(), tail_from = size() - tail;
   scratch_.resize(m);
   for_each_double_field([&](StaggeredArray& a) {
     double* g = a.data() + n_wall;
     for (std::size_t k = 0; k < m; ++k) scratch_[k] = g[order[k]];
     for (std::size_t k = 0; k < m; ++k) g[k] = scratch_[k];
-    a.resize(n_wall + m);
+    if (n_wall + m != tail_from) std::copy(a.data() + tail_from, a.data() + tail_from + tail, g + m);
+    a.resize(n_wall + m + tail);
   });
   scratch_id_.resize(m);
   scratch_alive_.resize(m);
@@ -45,10 +47,14 @@ void ParticleStore::permute_grains(std::span<const std::uint32_t> order) {
     scratch_id_[k] = id[n_wall + order[k]];
     scratch_alive_[k] = alive[n_wall + order[k]];
   }
-  id.resize(n_wall + m);
-  alive.resize(n_wall + m);
-  std::copy(scratch_id_.begin(), scratch_id_.end(), id.begin() + n_wall);
-  std::copy(scratch_alive_.begin(), scratch_alive_.end(), alive.begin() + n_wall);
+  std::copy(scratch_id_.begin(), scratch_id_.end(), id.begin() + std::ptrdiff_t(n_wall));
+  std::copy(scratch_alive_.begin(), scratch_alive_.end(), alive.begin() + std::ptrdiff_t(n_wall));
+  if (n_wall + m != tail_from) {
+    std::copy(id.begin() + std::ptrdiff_t(tail_from), id.end(), id.begin() + std::ptrdiff_t(n_wall + m));
+    std::copy(alive.begin() + std::ptrdiff_t(tail_from), alive.end(), alive.begin() + std::ptrdiff_t(n_wall + m));
+  }
+  id.resize(n_wall + m + tail);
+  alive.resize(n_wall + m + tail);
 }
 
 }  // namespace granjet

@@ -1,6 +1,8 @@
 // Structure-of-arrays particle store with stable ids (DESIGN.md). Slots
 // [0, n_wall) hold the target's wall particles, which never move in memory;
-// slots [n_wall, size) hold grains, reordered in Morton order at rebuilds.
+// slots [n_wall, n_active()) hold grains, reordered in Morton order at
+// rebuilds; the last n_rigid slots hold the rigid upstream jet (run.rigid_jet),
+// in release order (ascending z), every field valid.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -37,27 +39,38 @@ struct ParticleStore {
   StaggeredArray ax_prev, ay_prev, az_prev;
   StaggeredArray alx_prev, aly_prev, alz_prev;
   StaggeredArray x_ref, y_ref, z_ref;                      // positions at the last rebuild
+  // How far (d) this slot may move relative to the rigid jet before a rebuild
+  // is due (set at each rebuild; < 0: a lattice grain next to the rigid jet,
+  // due as soon as it leaves rigid free flight). Unused without rigid grains.
+  StaggeredArray rigid_slack;
   std::vector<std::uint32_t> id;
   std::vector<std::uint8_t> alive;                          // 0 once a grain is removed
   std::size_t n_wall = 0;
+  /// The last n_rigid slots: grains of the untouched jet in rigid free flight
+  /// at (0, 0, -u0), w = 0, force-free; only z changes, by the same AB2
+  /// increment as any grain in free flight (bitwise).
+  std::size_t n_rigid = 0;
 
   std::size_t size() const { return id.size(); }
   std::size_t n_grain_slots() const { return size() - n_wall; }
+  std::size_t n_active() const { return size() - n_rigid; }
   void resize(std::size_t n);
 
   template <class F> void for_each_double_field(F&& f) {
     StaggeredArray* all[] = {&x,       &y,       &z,       &vx,       &vy,       &vz,       &wx,
                              &wy,      &wz,      &fx,      &fy,       &fz,       &tx,       &ty,
                              &tz,      &vx_prev, &vy_prev, &vz_prev,  &ax_prev,  &ay_prev,  &az_prev,
-                             &alx_prev, &aly_prev, &alz_prev, &x_ref,  &y_ref,    &z_ref};
+                             &alx_prev, &aly_prev, &alz_prev, &x_ref,  &y_ref,    &z_ref,
+                             &rigid_slack};
     for (auto* a : all) f(*a);
   }
   /// Names of the fields a checkpoint stores, in for_each_double_field order.
   static const std::vector<const char*>& double_field_names();
 
   /// Applies a permutation of grain slots: new slot n_wall + k takes old
-  /// slot order[k]; order may be shorter than n_grain_slots() (compaction).
-  void permute_grains(std::span<const std::uint32_t> order);
+  /// slot n_wall + order[k]; order may be shorter than n_grain_slots()
+  /// (compaction). The last `tail` slots are kept, in order, after them.
+  void permute_grains(std::span<const std::uint32_t> order, std::size_t tail = 0);
 
  private:
   std::vector<double> scratch_;

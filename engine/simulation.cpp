@@ -4,7 +4,11 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <exception>
+#include <utility>
 
 #include "engine/errors.hpp"
 #include "engine/jet.hpp"
@@ -114,119 +118,281 @@ Simulation::Simulation(const Config& cfg, const Derived& derived, const InitialG
   }
   wall_r0_ = target_.r0;
   grains_total_ = grains_alive_ = std::int64_t(gx.size());
-  nb_.rebuild(ps_, pl_);
+
+  // run.rigid_jet: the built jet starts as one rigid block in the last slots,
+  // in release order (z, then id); grains already outside R_out stay active.
+  rigid_jet_ = cfg.run.rigid_jet && !initial;
+  if (rigid_jet_) {
+    const double r2_out = derived.R_out * derived.R_out;
+    std::vector<std::uint32_t> active, rigid;
+    for (std::size_t g = 0; g < gx.size(); ++g) {
+      const double rho2 = gx[g][0] * gx[g][0] + gx[g][1] * gx[g][1];
+      (rho2 < r2_out && gx[g][2] > derived.z_min ? rigid : active).push_back(std::uint32_t(g));
+    }
+    std::stable_sort(rigid.begin(), rigid.end(), [&](std::uint32_t a, std::uint32_t b) {
+      return gx[a][2] != gx[b][2] ? gx[a][2] < gx[b][2] : gid[a] < gid[b];
+    });
+    std::vector<std::uint32_t> order = active;
+    order.insert(order.end(), rigid.begin(), rigid.end());
+    ps_.permute_grains(order);
+    ps_.n_rigid = rigid.size();
+  }
+
+  // Bonds in SoA, and each wall's bonds ordered by partner (the order in
+  // which a serial loop over the sorted bond list adds them).
+  for (const auto& b : target_.bonds) bond_i_.push_back(b[0]), bond_j_.push_back(b[1]);
+  bfx_.assign(bond_i_.size(), 0.0), bfy_ = bfx_, bfz_ = bfx_;
+  {
+    std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> per(n_wall);
+    for (std::uint32_t k = 0; k < bond_i_.size(); ++k) {
+      per[bond_i_[k]].push_back({bond_j_[k], k << 1});
+      per[bond_j_[k]].push_back({bond_i_[k], k << 1 | 1u});
+    }
+    wall_bond_start_.assign(n_wall + 1, 0);
+    for (std::size_t w = 0; w < n_wall; ++w) {
+      std::sort(per[w].begin(), per[w].end());
+      for (const auto& e : per[w]) wall_bond_.push_back(e.second);
+      wall_bond_start_[w + 1] = std::uint32_t(wall_bond_.size());
+    }
+  }
+  if (const char* e = std::getenv("GRANJET_MIN_SLOTS_PER_THREAD")) set_min_slots_per_thread(std::atol(e));
+  rebuild();
+  rebuild_known_ = true;
 }
 
 void Simulation::restore_counters(std::int64_t step, bool first_step, std::int64_t grains_alive) {
   step_ = step;
   first_step_ = first_step;
   grains_alive_ = grains_alive;
+  rebuild_known_ = false;
 }
 
-void Simulation::rebuild_incidences() { nb_.build_incidences(ps_, pl_); }
+void Simulation::rebuild_incidences() {
+  nb_.build_incidences(ps_, pl_);
+  rebuild_known_ = false;
+}
+
+void Simulation::release_all_rigid() {
+  ps_.n_rigid = 0;
+  rebuild_pending_ = rebuild_known_ = true;
+}
+
+namespace {
+constexpr double kRigidMargin = 1e-6;  // d: covers the round-off of every distance bound below
+}
+
+// A grain in exact rigid free flight: the state a force-free jet grain keeps
+// bitwise (SPEC §6). Before the first step only v and w exist.
+bool Simulation::lattice_state(std::size_t s) const {
+  const bool now = ps_.vx[s] == 0.0 && ps_.vy[s] == 0.0 && ps_.vz[s] == -1.0 && ps_.wx[s] == 0.0 &&
+                   ps_.wy[s] == 0.0 && ps_.wz[s] == 0.0;
+  if (first_step_ || !now) return now;
+  return ps_.vx_prev[s] == 0.0 && ps_.vy_prev[s] == 0.0 && ps_.vz_prev[s] == -1.0 && ps_.ax_prev[s] == 0.0 &&
+         ps_.ay_prev[s] == 0.0 && ps_.az_prev[s] == 0.0 && ps_.alx_prev[s] == 0.0 && ps_.aly_prev[s] == 0.0 &&
+         ps_.alz_prev[s] == 0.0;
+}
+
+// Release rule (at a rebuild). A rigid grain may only ever come near a
+// particle that is not itself in rigid free flight (two lattice grains keep
+// their distance, (1 + 1e-9) d, exactly as in the full run). So release every
+// rigid grain within d + skin/2 of such a particle, conservatively: all rigid
+// grains lie at z >= z_rigid_min and rho <= R_rigid, so a particle with
+// rho >= R_rigid + reach cannot be within reach, and otherwise the vertical
+// gap bounds the distance. The plane z_min counts as such a particle (rigid
+// grains are released before they could be removed).
+void Simulation::release_rigid() {
+  const std::size_t na = ps_.n_active(), n = ps_.size();
+  const double reach = kDiameter + 0.5 * nb_.skin() + kRigidMargin;
+  double r_rigid2 = 0;
+  for (std::size_t s = na; s < n; ++s) r_rigid2 = std::max(r_rigid2, ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s]);
+  const double rho_lim = std::sqrt(r_rigid2) + reach;
+  double z_top = derived_.z_min;
+  for (std::size_t s = 0; s < na; ++s) {
+    if (!ps_.alive[s] || ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s] >= rho_lim * rho_lim) continue;
+    if (ps_.z[s] > z_top && !lattice_state(s)) z_top = ps_.z[s];
+  }
+  const double z_lim = z_top + reach;
+  std::size_t k = 0;
+  while (k < ps_.n_rigid && ps_.z[na + k] < z_lim) ++k;  // the tail is in ascending z
+  ps_.n_rigid -= k;
+}
+
+// After a rebuild (x_ref = x): each active slot's allowed displacement
+// relative to the rigid block before a rebuild is due. g is a lower bound on
+// its distance to every rigid grain; a lattice grain closer than reach is
+// flagged (< 0): due as soon as it leaves rigid free flight, which it does one
+// step before its position can (AB2 moves x with the previous velocities).
+void Simulation::set_rigid_slack() {
+  if (ps_.n_rigid == 0) return;
+  const std::size_t na = ps_.n_active(), n = ps_.size();
+  const double reach = kDiameter + 0.5 * nb_.skin() + kRigidMargin;
+  double r_rigid2 = 0;
+  for (std::size_t s = na; s < n; ++s) r_rigid2 = std::max(r_rigid2, ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s]);
+  const double r_rigid = std::sqrt(r_rigid2), z_rigid = ps_.z[na];
+  for (std::size_t s = 0; s < na; ++s) {
+    const double g = std::max(z_rigid - ps_.z[s], std::sqrt(ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s]) - r_rigid);
+    const double slack = g - kDiameter - kRigidMargin;
+    ps_.rigid_slack[s] = (g < reach && lattice_state(s)) ? -1.0 : std::max(slack, 0.0);
+  }
+}
+
+void Simulation::rebuild() {
+  if (rigid_jet_ && ps_.n_rigid > 0) release_rigid();
+  nb_.rebuild(ps_, pl_);
+  set_rigid_slack();
+  rebuild_pending_ = false;
+}
+
+// The rebuild decision of the end of a step, from the state alone (after a
+// restore or a mutation); the step computes the same inside its AB2 pass.
+bool Simulation::rebuild_due_serial() const {
+  const std::size_t na = ps_.n_active();
+  const double lim2 = 0.25 * nb_.skin() * nb_.skin();
+  const bool rigid = ps_.n_rigid > 0;
+  const double dz_rigid = rigid ? ps_.z[na] - ps_.z_ref[na] : 0.0;
+  if (rigid && ps_.z[na] < derived_.z_min + kDiameter + kRigidMargin) return true;  // the front nears z_min
+  for (std::size_t s = 0; s < na; ++s) {
+    if (!ps_.alive[s]) continue;
+    const double dx = ps_.x[s] - ps_.x_ref[s], dy = ps_.y[s] - ps_.y_ref[s], dz = ps_.z[s] - ps_.z_ref[s];
+    if (dx * dx + dy * dy + dz * dz > lim2) return true;
+    if (!rigid) continue;
+    const double slack = ps_.rigid_slack[s], dzr = dz - dz_rigid;
+    if (slack >= 0.0 ? dx * dx + dy * dy + dzr * dzr > slack * slack : !lattice_state(s)) return true;
+  }
+  return false;
+}
 
 void Simulation::step() {
-  if (nb_.needs_rebuild(ps_)) nb_.rebuild(ps_, pl_);
-  compute_contacts();
-  gather_forces();
-  target_forces();
-  if (observer_) observer_(*this);
-  integrate();
-  remove_grains();
+  if (!rebuild_known_) rebuild_pending_ = rebuild_due_serial();
+  if (rebuild_pending_) rebuild();
+  switch (kernel_) {
+#if defined(__AVX512F__)
+    case KernelPath::Avx512: run_step<xsimd::batch<double, xsimd::avx512f>>(); break;
+#endif
+#if defined(__AVX2__)
+    case KernelPath::Avx2: run_step<xsimd::batch<double, xsimd::avx2>>(); break;
+#endif
+    default: run_step<double>();
+  }
+  std::int64_t leaving = 0;
+  bool due = false;
+  for (const auto& sc : scratch_) leaving += sc.leaving, due = due || sc.moved;
+  if (leaving > 0) remove_grains();
+  const std::size_t na = ps_.n_active();
+  if (ps_.n_rigid > 0 && ps_.z[na] < derived_.z_min + kDiameter + kRigidMargin) due = true;  // the front nears z_min
+  rebuild_pending_ = due;
+  rebuild_known_ = true;
   first_step_ = false;
   ++step_;
 }
 
-// Phase A: which candidates touch (and erase the history of those that no
-// longer do); phase B: the contact kernel over the touching ones, in SIMD
-// batches. Each thread owns a contiguous range, so the touching list is in
-// pair order whatever the thread count.
-void Simulation::compute_contacts() {
-  const std::size_t np = pl_.size();
-  const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
-  const double d2 = kDiameter * kDiameter;
-  const int nt = omp_get_max_threads();
-  chunk_count_.assign(std::size_t(nt) + 1, 0);
-  pl_.touching.resize(np);
-  std::size_t total = 0;
-#pragma omp parallel
-  {
-    const int t = omp_get_thread_num(), T = omp_get_num_threads();
-    const std::size_t b = np * std::size_t(t) / std::size_t(T), e = np * std::size_t(t + 1) / std::size_t(T);
-    std::uint32_t cnt = 0;
-    for (std::size_t p = b; p < e; ++p) {
-      const std::uint32_t i = pl_.i[p], j = pl_.j[p];
-      const double dx = x[i] - x[j], dy = y[i] - y[j], dz = z[i] - z[j];
-      const bool now = pl_.live[p] && dx * dx + dy * dy + dz * dz < d2;
-      if (!now && pl_.touch[p]) pl_.dtx[p] = pl_.dty[p] = pl_.dtz[p] = 0.0;  // erased at r >= d
-      pl_.touch[p] = now;
-      cnt += now;
-    }
-    chunk_count_[std::size_t(t) + 1] = cnt;
-#pragma omp barrier
-#pragma omp single
-    {
-      for (int k = 0; k < T; ++k) chunk_count_[std::size_t(k) + 1] += chunk_count_[std::size_t(k)];
-      total = chunk_count_[std::size_t(T)];
-    }
-    std::size_t o = chunk_count_[std::size_t(t)];
-    for (std::size_t p = b; p < e; ++p)
-      if (pl_.touch[p]) pl_.touching[o++] = std::uint32_t(p);
+// One step in one parallel region (MACHINE.md: a barrier costs ~30,000 grains
+// of work at 2 cores): contacts and bonds over pair ranges | barrier | gather
+// over slot ranges | [barrier, observer on the master thread, barrier] | AB2
+// with the removal and rebuild checks over the same slot ranges.
+template <class B>
+void Simulation::run_step() {
+  // Threads only where they pay: below ~2,500 active slots per thread the
+  // barriers cost more than the work they split (MACHINE.md). The results do
+  // not depend on the thread count.
+  const int T = std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_)));
+  if (scratch_.size() != std::size_t(T)) scratch_.resize(std::size_t(T));  // allocates only when T changes
+  const std::size_t words = (2 * pl_.size() + 63) / 64;
+  for (auto& sc : scratch_) {
+    sc.bits.resize(words);
+    sc.leaving = 0;
+    sc.moved = false;
   }
-  pl_.touching.resize(total);
-
-  const std::size_t nc = total;
-  switch (kernel_) {
-#if defined(__AVX512F__)
-    case KernelPath::Avx512: {
-      using B = xsimd::batch<double, xsimd::avx512f>;
-#pragma omp parallel
+  for (auto& sc : scratch_) sc.touching.clear();
+  std::exception_ptr failure;
+  const bool observe = bool(observer_);
+  // The rigid block's drift since the rebuild after this step (its z are
+  // advanced after the AB2 pass, by this increment).
+  const std::size_t na0 = ps_.n_active();
+  const double dz_rigid =
+      ps_.n_rigid > 0 ? (ps_.z[na0] + kernels::ab2_drift_delta(-1.0, derived_.contact.dt)) - ps_.z_ref[na0] : 0.0;
+#pragma omp parallel num_threads(T)
+  {
+    const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
+    if (t == 0) threads_in_step_ = nt;
+    ThreadScratch& sc = scratch_[t];
+    const std::size_t np = pl_.size(), nbond = bond_i_.size(), na = ps_.n_active(), nr = ps_.n_rigid;
+    contact_pass<B>(sc, np * t / nt, np * (t + 1) / nt);
+    bond_pass<B>(nbond * t / nt, nbond * (t + 1) / nt);
+#pragma omp barrier
+    const std::size_t sb = na * t / nt, se = na * (t + 1) / nt;
+    gather(sb, se, nt);
+    if (observe) {
+#pragma omp barrier
+#pragma omp master
       {
-        const std::size_t t = std::size_t(omp_get_thread_num()), T = std::size_t(omp_get_num_threads());
-        const std::size_t W = B::size, nb = (nc + W - 1) / W;
-        contact_range<B>(std::min(nc, nb * t / T * W), std::min(nc, nb * (t + 1) / T * W));
+        std::size_t total = 0;
+        for (std::size_t k = 0; k < nt; ++k) total += scratch_[k].touching.size();
+        pl_.touching.resize(total);
+        std::size_t o = 0;
+        for (std::size_t k = 0; k < nt; ++k) {
+          std::copy(scratch_[k].touching.begin(), scratch_[k].touching.end(), pl_.touching.begin() + std::ptrdiff_t(o));
+          o += scratch_[k].touching.size();
+        }
+        try {
+          observer_(*this);
+        } catch (...) {
+          failure = std::current_exception();
+        }
       }
-      break;
+#pragma omp barrier
     }
-#endif
-#if defined(__AVX2__)
-    case KernelPath::Avx2: {
-      using B = xsimd::batch<double, xsimd::avx2>;
-#pragma omp parallel
-      {
-        const std::size_t t = std::size_t(omp_get_thread_num()), T = std::size_t(omp_get_num_threads());
-        const std::size_t W = B::size, nb = (nc + W - 1) / W;
-        contact_range<B>(std::min(nc, nb * t / T * W), std::min(nc, nb * (t + 1) / T * W));
-      }
-      break;
-    }
-#endif
-    default: {
-#pragma omp parallel
-      {
-        const std::size_t t = std::size_t(omp_get_thread_num()), T = std::size_t(omp_get_num_threads());
-        contact_range<double>(nc * t / T, nc * (t + 1) / T);
-      }
+    if (!failure) integrate<B>(sc, sb, se, dz_rigid);
+    if (!failure && nr > 0)
+      kernels::ab2_drift<B>(ps_.z.data(), -1.0, derived_.contact.dt, na + nr * t / nt, na + nr * (t + 1) / nt);
+  }
+  if (failure) std::rethrow_exception(failure);
+  if (!observe) {
+    std::size_t total = 0;
+    for (std::size_t k = 0; k < threads_in_step_; ++k) total += scratch_[k].touching.size();
+    pl_.touching.resize(total);
+    std::size_t o = 0;
+    for (std::size_t k = 0; k < threads_in_step_; ++k) {
+      const auto& tl = scratch_[k].touching;
+      std::copy(tl.begin(), tl.end(), pl_.touching.begin() + std::ptrdiff_t(o));
+      o += tl.size();
     }
   }
 }
 
-// Full batches through T, the remainder through the same function on double:
-// both compute bitwise the same (kernels/simd.hpp).
+// Which candidates of [begin, end) touch (erasing the history of those that
+// no longer do), then the contact kernel over the touching ones in SIMD
+// batches (the remainder through the same function on double: bitwise the
+// same, kernels/simd.hpp), then their incidence bits for the gather.
 template <class T>
-void Simulation::contact_range(std::size_t begin, std::size_t end) {
+void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end) {
   constexpr std::size_t W = Lanes<T>::value;
-  const std::uint32_t* tp = pl_.touching.data();
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
   const double *vx = ps_.vx.data(), *vy = ps_.vy.data(), *vz = ps_.vz.data();
   const double *wx = ps_.wx.data(), *wy = ps_.wy.data(), *wz = ps_.wz.data();
-  std::size_t k = begin;
+  const std::uint32_t *pi = pl_.i.data(), *pj = pl_.j.data();
+  const std::uint8_t* live = pl_.live.data();
+  std::uint8_t* touch = pl_.touch.data();
+  const double d2 = kDiameter * kDiameter;
+  auto& tl = sc.touching;
+  tl.clear();
+  for (std::size_t p = begin; p < end; ++p) {
+    const std::uint32_t i = pi[p], j = pj[p];
+    const double dx = x[i] - x[j], dy = y[i] - y[j], dz = z[i] - z[j];
+    const bool now = live[p] && dx * dx + dy * dy + dz * dz < d2;
+    if (!now && touch[p]) pl_.dtx[p] = pl_.dty[p] = pl_.dtz[p] = 0.0;  // erased at r >= d
+    touch[p] = now;
+    if (now) tl.push_back(std::uint32_t(p));
+  }
+  const std::size_t nc = tl.size();
+  const std::uint32_t* tp = tl.data();
+  std::size_t k = 0;
   if constexpr (W > 1) {
     alignas(64) double in[12][W];
     alignas(64) double out[9][W];
-    for (; k + W <= end; k += W) {
+    for (; k + W <= nc; k += W) {
       for (std::size_t l = 0; l < W; ++l) {
-        const std::uint32_t p = tp[k + l], i = pl_.i[p], j = pl_.j[p];
+        const std::uint32_t p = tp[k + l], i = pi[p], j = pj[p];
         in[0][l] = x[i] - x[j], in[1][l] = y[i] - y[j], in[2][l] = z[i] - z[j];
         in[3][l] = vx[i] - vx[j], in[4][l] = vy[i] - vy[j], in[5][l] = vz[i] - vz[j];
         in[6][l] = wx[i] + wx[j], in[7][l] = wy[i] + wy[j], in[8][l] = wz[i] + wz[j];
@@ -248,8 +414,8 @@ void Simulation::contact_range(std::size_t begin, std::size_t end) {
       }
     }
   }
-  for (; k < end; ++k) {
-    const std::uint32_t p = tp[k], i = pl_.i[p], j = pl_.j[p];
+  for (; k < nc; ++k) {
+    const std::uint32_t p = tp[k], i = pi[p], j = pj[p];
     kernels::PairState<double> s{{x[i] - x[j], y[i] - y[j], z[i] - z[j]},
                                  {vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]},
                                  {wx[i] + wx[j], wy[i] + wy[j], wz[i] + wz[j]}};
@@ -259,97 +425,174 @@ void Simulation::contact_range(std::size_t begin, std::size_t end) {
     pl_.tx[p] = f.torque.x, pl_.ty[p] = f.torque.y, pl_.tz[p] = f.torque.z;
     if (cp_.mu != 0.0) pl_.dtx[p] = h.x, pl_.dty[p] = h.y, pl_.dtz[p] = h.z;
   }
-}
-
-// Each slot sums its touching pairs in partner-id order: the lock-free scatter.
-void Simulation::gather_forces() {
-  const std::size_t n = ps_.size();
-  const std::uint32_t* inc = pl_.inc.data();
-  const std::uint32_t* start = pl_.inc_start.data();
-  const std::uint8_t* touch = pl_.touch.data();
-#pragma omp parallel for schedule(static)
-  for (std::size_t s = 0; s < n; ++s) {
-    double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0;
-    for (std::uint32_t e = start[s]; e < start[s + 1]; ++e) {
-      const std::uint32_t p = inc[e] >> 1;
-      if (!touch[p]) continue;
-      if (inc[e] & 1u) {
-        fx -= pl_.fx[p], fy -= pl_.fy[p], fz -= pl_.fz[p];
-      } else {
-        fx += pl_.fx[p], fy += pl_.fy[p], fz += pl_.fz[p];
-      }
-      tx += pl_.tx[p], ty += pl_.ty[p], tz += pl_.tz[p];
-    }
-    ps_.fx[s] = fx, ps_.fy[s] = fy, ps_.fz[s] = fz;
-    ps_.tx[s] = tx, ps_.ty[s] = ty, ps_.tz[s] = tz;
+  std::uint64_t* bits = sc.bits.data();
+  std::fill(sc.bits.begin(), sc.bits.end(), 0);
+  const std::uint32_t *ei = pl_.inc_of_i.data(), *ej = pl_.inc_of_j.data();
+  for (std::size_t q = 0; q < nc; ++q) {
+    const std::uint32_t p = tp[q];
+    bits[ei[p] >> 6] |= std::uint64_t(1) << (ei[p] & 63);
+    bits[ej[p] >> 6] |= std::uint64_t(1) << (ej[p] & 63);
   }
 }
 
-// Tethers and bonds (SPEC §5): a few hundred wall particles, serial and in a
-// fixed order.
-void Simulation::target_forces() {
+// Bonds of the target (SPEC §5) into bond-indexed buffers, SIMD like contacts.
+template <class T>
+void Simulation::bond_pass(std::size_t begin, std::size_t end) {
+  constexpr std::size_t W = Lanes<T>::value;
+  using V = kernels::Vec3<T>;
+  const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
+  const double *vx = ps_.vx.data(), *vy = ps_.vy.data(), *vz = ps_.vz.data();
+  std::size_t k = begin;
+  if constexpr (W > 1) {
+    alignas(64) double in[6][W];
+    for (; k + W <= end; k += W) {
+      for (std::size_t l = 0; l < W; ++l) {
+        const std::uint32_t i = bond_i_[k + l], j = bond_j_[k + l];
+        in[0][l] = x[i] - x[j], in[1][l] = y[i] - y[j], in[2][l] = z[i] - z[j];
+        in[3][l] = vx[i] - vx[j], in[4][l] = vy[i] - vy[j], in[5][l] = vz[i] - vz[j];
+      }
+      const V f = kernels::bond_force<T>(bp_, V{T::load_aligned(in[0]), T::load_aligned(in[1]), T::load_aligned(in[2])},
+                                         V{T::load_aligned(in[3]), T::load_aligned(in[4]), T::load_aligned(in[5])});
+      f.x.store_unaligned(bfx_.data() + k), f.y.store_unaligned(bfy_.data() + k), f.z.store_unaligned(bfz_.data() + k);
+    }
+  }
+  for (; k < end; ++k) {
+    const std::uint32_t i = bond_i_[k], j = bond_j_[k];
+    const auto f = kernels::bond_force<double>(bp_, kernels::Vec3<double>{x[i] - x[j], y[i] - y[j], z[i] - z[j]},
+                                               kernels::Vec3<double>{vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]});
+    bfx_[k] = f.x, bfy_[k] = f.y, bfz_[k] = f.z;
+  }
+}
+
+// Each slot of [begin, end) sums its touching pairs in partner-id order (the
+// incidence order), walking only the set bits of the threads' incidence
+// bitsets: the lock-free scatter, O(touching) instead of O(pairs). Wall
+// particles then add their tether and bonds (SPEC §5) in partner order.
+void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
+  if (begin >= end) return;
+  for (auto* a : {&ps_.fx, &ps_.fy, &ps_.fz, &ps_.tx, &ps_.ty, &ps_.tz})
+    std::fill(a->data() + begin, a->data() + end, 0.0);
+  const std::uint32_t* start = pl_.inc_start.data();
+  const std::uint32_t* inc = pl_.inc.data();
+  const std::uint32_t e0 = start[begin], e1 = start[end];
+  std::size_t s = begin;
+  double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0;
+  bool any = false;
+  auto flush = [&]() {
+    if (any) ps_.fx[s] = fx, ps_.fy[s] = fy, ps_.fz[s] = fz, ps_.tx[s] = tx, ps_.ty[s] = ty, ps_.tz[s] = tz;
+    fx = fy = fz = tx = ty = tz = 0;
+    any = false;
+  };
+  if (e0 < e1) {
+    for (std::uint32_t w = e0 >> 6; w <= (e1 - 1) >> 6; ++w) {
+      std::uint64_t m = 0;
+      for (std::size_t k = 0; k < nt; ++k) m |= scratch_[k].bits[w];
+      if (w == e0 >> 6) m &= ~std::uint64_t(0) << (e0 & 63);
+      if (w == (e1 - 1) >> 6 && (e1 & 63)) m &= ~(~std::uint64_t(0) << (e1 & 63));
+      while (m) {
+        const std::uint32_t e = w * 64 + std::uint32_t(__builtin_ctzll(m));
+        m &= m - 1;
+        if (e >= start[s + 1]) {
+          flush();
+          while (e >= start[s + 1]) ++s;
+        }
+        const std::uint32_t p = inc[e] >> 1;
+        if (inc[e] & 1u) {
+          fx -= pl_.fx[p], fy -= pl_.fy[p], fz -= pl_.fz[p];
+        } else {
+          fx += pl_.fx[p], fy += pl_.fy[p], fz += pl_.fz[p];
+        }
+        tx += pl_.tx[p], ty += pl_.ty[p], tz += pl_.tz[p];
+        any = true;
+      }
+    }
+    flush();
+  }
   using V = kernels::Vec3<double>;
-  for (std::size_t w = 0; w < ps_.n_wall; ++w) {
+  for (std::size_t w = begin; w < std::min(end, ps_.n_wall); ++w) {
     const V f = kernels::tether_force<double>(
         bp_, V{ps_.x[w] - wall_r0_[w][0], ps_.y[w] - wall_r0_[w][1], ps_.z[w] - wall_r0_[w][2]},
         V{ps_.vx[w], ps_.vy[w], ps_.vz[w]});
-    ps_.fx[w] += f.x, ps_.fy[w] += f.y, ps_.fz[w] += f.z;
-  }
-  for (const auto& b : target_.bonds) {
-    const std::uint32_t i = b[0], j = b[1];  // wall slots = site indices
-    const V f = kernels::bond_force<double>(
-        bp_, V{ps_.x[i] - ps_.x[j], ps_.y[i] - ps_.y[j], ps_.z[i] - ps_.z[j]},
-        V{ps_.vx[i] - ps_.vx[j], ps_.vy[i] - ps_.vy[j], ps_.vz[i] - ps_.vz[j]});
-    ps_.fx[i] += f.x, ps_.fy[i] += f.y, ps_.fz[i] += f.z;
-    ps_.fx[j] -= f.x, ps_.fy[j] -= f.y, ps_.fz[j] -= f.z;
+    double gx = ps_.fx[w] + f.x, gy = ps_.fy[w] + f.y, gz = ps_.fz[w] + f.z;
+    for (std::uint32_t e = wall_bond_start_[w]; e < wall_bond_start_[w + 1]; ++e) {
+      const std::uint32_t k = wall_bond_[e] >> 1;
+      if (wall_bond_[e] & 1u) {
+        gx -= bfx_[k], gy -= bfy_[k], gz -= bfz_[k];
+      } else {
+        gx += bfx_[k], gy += bfy_[k], gz += bfz_[k];
+      }
+    }
+    ps_.fx[w] = gx, ps_.fy[w] = gy, ps_.fz[w] = gz;
   }
 }
 
-void Simulation::integrate() {
+// AB2 over the slots [begin, end), then the checks the end of the step needs,
+// on the new positions: grains leaving the domain (SPEC §7) and whether a
+// rebuild is due (skin/2 in the lab frame; the rigid slack relative to the
+// rigid block).
+template <class B>
+void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid) {
   const double dt = derived_.contact.dt;
-  const std::size_t n = ps_.size();
+  const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
   if (first_step_) {
-    // Forward Euler on the first step: the n-1 values equal the n values.
-    for (std::size_t s = 0; s < n; ++s) {
-      ps_.vx_prev[s] = ps_.vx[s], ps_.vy_prev[s] = ps_.vy[s], ps_.vz_prev[s] = ps_.vz[s];
-      ps_.ax_prev[s] = ps_.fx[s] / kMass, ps_.ay_prev[s] = ps_.fy[s] / kMass, ps_.az_prev[s] = ps_.fz[s] / kMass;
-      ps_.alx_prev[s] = ps_.tx[s] / kInertia, ps_.aly_prev[s] = ps_.ty[s] / kInertia,
-      ps_.alz_prev[s] = ps_.tz[s] / kInertia;
-    }
+    // Forward Euler on the first step: the n-1 values equal the n values
+    // (over the rigid tail too, whose forces are zero).
+    const std::size_t na = ps_.n_active(), nr = ps_.n_rigid;
+    for (const auto& [b, e] : {std::pair{begin, end}, std::pair{na + nr * t / nt, na + nr * (t + 1) / nt}})
+      for (std::size_t s = b; s < e; ++s) {
+        ps_.vx_prev[s] = ps_.vx[s], ps_.vy_prev[s] = ps_.vy[s], ps_.vz_prev[s] = ps_.vz[s];
+        ps_.ax_prev[s] = ps_.fx[s] / kMass, ps_.ay_prev[s] = ps_.fy[s] / kMass, ps_.az_prev[s] = ps_.fz[s] / kMass;
+        ps_.alx_prev[s] = ps_.tx[s] / kInertia, ps_.aly_prev[s] = ps_.ty[s] / kInertia,
+        ps_.alz_prev[s] = ps_.tz[s] / kInertia;
+      }
   }
   // Locked walls keep zero spin: their rotation is simply not integrated.
   const std::size_t w_begin = cfg_.target.rotation == Rotation::Locked ? ps_.n_wall : 0;
   const double inv_m = 1.0 / kMass, inv_i = 1.0 / kInertia;
-#pragma omp parallel
-  {
-    const std::size_t t = std::size_t(omp_get_thread_num()), T = std::size_t(omp_get_num_threads());
-    const std::size_t b = n * t / T, e = n * (t + 1) / T;
-    kernels::ab2_component(ps_.x.data(), ps_.vx.data(), ps_.vx_prev.data(), dt, b, e);
-    kernels::ab2_component(ps_.y.data(), ps_.vy.data(), ps_.vy_prev.data(), dt, b, e);
-    kernels::ab2_component(ps_.z.data(), ps_.vz.data(), ps_.vz_prev.data(), dt, b, e);
-    kernels::ab2_from_force(ps_.vx.data(), ps_.fx.data(), ps_.ax_prev.data(), inv_m, dt, b, e);
-    kernels::ab2_from_force(ps_.vy.data(), ps_.fy.data(), ps_.ay_prev.data(), inv_m, dt, b, e);
-    kernels::ab2_from_force(ps_.vz.data(), ps_.fz.data(), ps_.az_prev.data(), inv_m, dt, b, e);
-    const std::size_t wb = std::max(b, w_begin);
-    if (wb < e) {
-      kernels::ab2_from_force(ps_.wx.data(), ps_.tx.data(), ps_.alx_prev.data(), inv_i, dt, wb, e);
-      kernels::ab2_from_force(ps_.wy.data(), ps_.ty.data(), ps_.aly_prev.data(), inv_i, dt, wb, e);
-      kernels::ab2_from_force(ps_.wz.data(), ps_.tz.data(), ps_.alz_prev.data(), inv_i, dt, wb, e);
+  kernels::ab2_component<B>(ps_.x.data(), ps_.vx.data(), ps_.vx_prev.data(), dt, begin, end);
+  kernels::ab2_component<B>(ps_.y.data(), ps_.vy.data(), ps_.vy_prev.data(), dt, begin, end);
+  kernels::ab2_component<B>(ps_.z.data(), ps_.vz.data(), ps_.vz_prev.data(), dt, begin, end);
+  kernels::ab2_from_force<B>(ps_.vx.data(), ps_.fx.data(), ps_.ax_prev.data(), inv_m, dt, begin, end);
+  kernels::ab2_from_force<B>(ps_.vy.data(), ps_.fy.data(), ps_.ay_prev.data(), inv_m, dt, begin, end);
+  kernels::ab2_from_force<B>(ps_.vz.data(), ps_.fz.data(), ps_.az_prev.data(), inv_m, dt, begin, end);
+  const std::size_t wb = std::max(begin, w_begin);
+  if (wb < end) {
+    kernels::ab2_from_force<B>(ps_.wx.data(), ps_.tx.data(), ps_.alx_prev.data(), inv_i, dt, wb, end);
+    kernels::ab2_from_force<B>(ps_.wy.data(), ps_.ty.data(), ps_.aly_prev.data(), inv_i, dt, wb, end);
+    kernels::ab2_from_force<B>(ps_.wz.data(), ps_.tz.data(), ps_.alz_prev.data(), inv_i, dt, wb, end);
+  }
+
+  const double r2_out = derived_.R_out * derived_.R_out, z_min = derived_.z_min;
+  const double lim2 = 0.25 * nb_.skin() * nb_.skin();
+  const bool rigid = ps_.n_rigid > 0;
+  const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
+  const double *xr = ps_.x_ref.data(), *yr = ps_.y_ref.data(), *zr = ps_.z_ref.data();
+  const double* slack = ps_.rigid_slack.data();
+  const std::uint8_t* alive = ps_.alive.data();
+  std::int64_t leaving = 0;
+  bool moved = false;
+  for (std::size_t s = begin; s < end; ++s) {
+    if (!alive[s]) continue;
+    if (s >= ps_.n_wall && (x[s] * x[s] + y[s] * y[s] > r2_out || z[s] < z_min)) {
+      ++leaving;
+      continue;
+    }
+    const double dx = x[s] - xr[s], dy = y[s] - yr[s], dz = z[s] - zr[s];
+    moved = moved || dx * dx + dy * dy + dz * dz > lim2;
+    if (rigid) {
+      const double dzr = dz - dz_rigid;
+      moved = moved || (slack[s] >= 0.0 ? dx * dx + dy * dy + dzr * dzr > slack[s] * slack[s] : !lattice_state(s));
     }
   }
+  sc.leaving = leaving;
+  sc.moved = moved;
 }
 
 // SPEC §7: out of the cylinder r < R_out or below z_min, recorded at t(n+1).
 void Simulation::remove_grains() {
   const double r2 = derived_.R_out * derived_.R_out, z_min = derived_.z_min;
-  const std::size_t b = ps_.n_wall, n = ps_.size();
+  const std::size_t b = ps_.n_wall, n = ps_.n_active();
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
-  const std::uint8_t* alive = ps_.alive.data();
-  std::int64_t leaving = 0;
-#pragma omp parallel for schedule(static) reduction(+ : leaving)
-  for (std::size_t s = b; s < n; ++s)
-    leaving += (alive[s] && (x[s] * x[s] + y[s] * y[s] > r2 || z[s] < z_min)) ? 1 : 0;
-  if (leaving == 0) return;
   const double t = derived_.t_start + double(step_ + 1) * derived_.contact.dt;
   for (std::size_t s = b; s < n; ++s) {
     if (!(ps_.alive[s] && (x[s] * x[s] + y[s] * y[s] > r2 || z[s] < z_min))) continue;

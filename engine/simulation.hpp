@@ -1,6 +1,7 @@
 // The state and the step loop (DESIGN.md, data flow of one step). Owns all
 // OpenMP parallelism of a run.
 #pragma once
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <functional>
@@ -74,21 +75,45 @@ class Simulation {
   /// Total z momentum of the grains in the run.
   double grain_momentum_z() const;
 
-  // Mutable access for tests and checkpoints.
-  ParticleStore& particles_mut() { return ps_; }
-  PairList& pairs_mut() { return pl_; }
+  /// Grains held in the rigid upstream jet (run.rigid_jet), in ps's last slots.
+  std::int64_t rigid_grains() const { return std::int64_t(ps_.n_rigid); }
+  /// Slots the step integrates: wall particles and active grains.
+  std::int64_t active_particles() const { return std::int64_t(ps_.n_active()); }
+  /// Releases every rigid grain into the simulation at the next step (as if
+  /// run.rigid_jet were false from here on; the dynamics do not change).
+  void release_all_rigid();
+  /// A step runs on min(threads, active slots / n) threads (default 2,500;
+  /// also the environment's GRANJET_MIN_SLOTS_PER_THREAD): 1 uses every thread.
+  void set_min_slots_per_thread(std::int64_t n) { min_slots_per_thread_ = std::size_t(std::max<std::int64_t>(1, n)); }
+
+  // Mutable access for tests and checkpoints (invalidates the cached
+  // rebuild decision: the next step recomputes it from the state).
+  ParticleStore& particles_mut() { rebuild_known_ = false; return ps_; }
+  PairList& pairs_mut() { rebuild_known_ = false; return pl_; }
   std::vector<Removal>& removals_mut() { return removals_; }
+  /// After a checkpoint was read into particles_mut()/pairs_mut().
   void restore_counters(std::int64_t step, bool first_step, std::int64_t grains_alive);
   bool first_step_pending() const { return first_step_; }
   /// Recomputes the incidence lists of the current pair list (after a restore).
   void rebuild_incidences();
 
  private:
-  void compute_contacts();
-  template <class T> void contact_range(std::size_t begin, std::size_t end);
-  void gather_forces();
-  void target_forces();
-  void integrate();
+  struct alignas(64) ThreadScratch {
+    std::vector<std::uint32_t> touching;   // this thread's touching pairs, ascending
+    std::vector<std::uint64_t> bits;       // its touching incidences (bit e of inc)
+    std::int64_t leaving = 0;              // grains that left the domain this step
+    bool moved = false;                    // a rebuild is due
+  };
+  void rebuild();
+  void release_rigid();
+  void set_rigid_slack();
+  bool lattice_state(std::size_t s) const;
+  bool rebuild_due_serial() const;
+  template <class B> void run_step();
+  template <class T> void contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end);
+  template <class T> void bond_pass(std::size_t begin, std::size_t end);
+  void gather(std::size_t begin, std::size_t end, std::size_t nt);
+  template <class B> void integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid);
   void remove_grains();
 
   Config cfg_;
@@ -102,11 +127,19 @@ class Simulation {
   TargetLayout target_;
   std::vector<std::array<double, 3>> wall_r0_;
   std::vector<Removal> removals_;
-  std::vector<std::uint32_t> chunk_count_;
+  std::vector<ThreadScratch> scratch_;
+  std::vector<double> bfx_, bfy_, bfz_;                 // bond forces on the first wall of each bond
+  std::vector<std::uint32_t> bond_i_, bond_j_;
+  std::vector<std::uint32_t> wall_bond_start_, wall_bond_;  // per wall: bond << 1 | (wall is second)
   Observer observer_;
   std::int64_t step_ = 0, step0_ = 0;
   std::int64_t grains_alive_ = 0, grains_total_ = 0;
+  std::size_t threads_in_step_ = 1;
+  std::size_t min_slots_per_thread_ = 2500;
   bool first_step_ = true;
+  bool rigid_jet_ = false;          // run.rigid_jet with a built jet
+  bool rebuild_pending_ = false;    // decided at the end of the previous step
+  bool rebuild_known_ = false;      // false: decide from the state (after a restore or mutation)
 };
 
 }  // namespace granjet

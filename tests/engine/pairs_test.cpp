@@ -221,7 +221,7 @@ TEST(PairList, RebuildCarriesEveryFieldWithItsId) {
     for (std::size_t s = 0; s < ps.size(); ++s) {
       const std::uint32_t id = ps.id[s];
       if (f < 3) ASSERT_EQ(a[s], where[id][std::size_t(f)]) << "position of id " << id;
-      else if (f >= 24) ASSERT_EQ(a[s], where[id][std::size_t(f - 24)]) << "reference position of id " << id;
+      else if (f >= 24 && f < 27) ASSERT_EQ(a[s], where[id][std::size_t(f - 24)]) << "reference position of id " << id;
       else ASSERT_EQ(a[s], value(id, f)) << "field " << ParticleStore::double_field_names()[std::size_t(f)] << " of id " << id;
     }
     ++f;

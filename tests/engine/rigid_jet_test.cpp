@@ -1,0 +1,198 @@
+// run.rigid_jet (SPEC §6, §11): the untouched upstream jet held as a rigid
+// block and released before anything could reach it gives the same run as
+// simulating every grain: the dynamics bitwise (only sums whose order follows
+// the memory order differ, in their last bits), the tables within errors.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "engine/config.hpp"
+#include "engine/derived.hpp"
+#include "engine/io_hdf5.hpp"
+#include "engine/simulation.hpp"
+#include "tests/scenes/scenes.hpp"
+
+namespace granjet {
+namespace {
+
+namespace fs = std::filesystem;
+
+Config small_jet(bool rigid, const std::vector<std::string>& extra = {}) {
+  ConfigBuilder b;
+  b.preset("rheology");
+  for (const char* s : {"jet.grains=2000", "jet.diameter=8", "target.diameter=12", "run.t_max=30"}) b.set(s);
+  b.set(std::string("run.rigid_jet=") + (rigid ? "true" : "false"));
+  for (const auto& s : extra) b.set(s);
+  return b.resolve();
+}
+
+struct GrainState {
+  std::array<double, 9> xvw;
+};
+
+// Every live grain's x, v, w by id.
+std::map<std::uint32_t, GrainState> by_id(const Simulation& sim) {
+  std::map<std::uint32_t, GrainState> m;
+  const auto& ps = sim.particles();
+  for (std::size_t s = ps.n_wall; s < ps.size(); ++s)
+    if (ps.alive[s])
+      m[ps.id[s]] = {{ps.x[s], ps.y[s], ps.z[s], ps.vx[s], ps.vy[s], ps.vz[s], ps.wx[s], ps.wy[s], ps.wz[s]}};
+  return m;
+}
+
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+void expect_same_grains(const Simulation& a, const Simulation& b, const std::string& when) {
+  const auto ma = by_id(a), mb = by_id(b);
+  ASSERT_EQ(ma.size(), mb.size()) << when;
+  std::size_t diff = 0;
+  for (const auto& [id, s] : ma) {
+    const auto it = mb.find(id);
+    ASSERT_NE(it, mb.end()) << when << ": grain " << id;
+    for (int c = 0; c < 9; ++c) diff += !same_bits(s.xvw[std::size_t(c)], it->second.xvw[std::size_t(c)]);
+  }
+  EXPECT_EQ(diff, 0u) << when << ": components of x, v, w that differ";
+}
+
+std::vector<std::tuple<double, std::uint32_t, double, double, double>> removals(const Simulation& sim) {
+  std::vector<std::tuple<double, std::uint32_t, double, double, double>> r;
+  for (const auto& e : sim.removals()) r.emplace_back(e.t, e.id, e.x[0], e.v[0], e.v[2]);
+  std::sort(r.begin(), r.end());
+  return r;
+}
+
+}  // namespace
+
+TEST(RigidJet, DynamicsAreBitwiseThoseOfSimulatingEveryGrain) {
+  scenes::ThreadCount one(1);
+  const Config cf = small_jet(false), cr = small_jet(true);
+  Simulation full(cf, derive(cf)), rigid(cr, derive(cr));
+  ASSERT_EQ(rigid.grains_in_run(), full.grains_in_run());
+  EXPECT_GT(rigid.rigid_grains(), 1900) << "the whole jet starts rigid (z_start = 1.5 d is out of reach)";
+  EXPECT_EQ(full.rigid_grains(), 0);
+  std::int64_t min_active = rigid.active_particles(), max_rigid_seen = rigid.rigid_grains();
+  bool released = false;
+  while (!full.done()) {
+    full.step();
+    rigid.step();
+    ASSERT_EQ(rigid.grains_in_run(), full.grains_in_run()) << "t = " << full.time();
+    ASSERT_EQ(rigid.contacts(), full.contacts()) << "t = " << full.time();
+    if (!released && rigid.rigid_grains() < max_rigid_seen) {
+      released = true;
+      expect_same_grains(full, rigid, "at the first release, t = " + std::to_string(full.time()));
+    }
+    if (full.step_index() % 2500 == 0) expect_same_grains(full, rigid, "t = " + std::to_string(full.time()));
+    min_active = std::min(min_active, rigid.active_particles());
+  }
+  EXPECT_TRUE(released);
+  EXPECT_EQ(rigid.done(), true);
+  expect_same_grains(full, rigid, "at the end");
+  EXPECT_EQ(removals(full), removals(rigid));
+  EXPECT_GT(full.removals().size(), 0u);
+  // The point of it: most grains were never stepped.
+  EXPECT_LT(min_active, full.active_particles() / 4);
+}
+
+TEST(RigidJet, ReleasedRunMatchesAFullRunFromTheSameState) {
+  // release_all_rigid() mid-run continues exactly as the full run.
+  scenes::ThreadCount one(1);
+  const Config cf = small_jet(false), cr = small_jet(true);
+  Simulation full(cf, derive(cf)), rigid(cr, derive(cr));
+  for (int k = 0; k < 6000; ++k) full.step(), rigid.step();
+  ASSERT_GT(rigid.rigid_grains(), 0);
+  rigid.release_all_rigid();
+  for (int k = 0; k < 1500; ++k) full.step(), rigid.step();
+  EXPECT_EQ(rigid.rigid_grains(), 0);
+  expect_same_grains(full, rigid, "1500 steps after releasing everything");
+}
+
+TEST(RigidJet, TwoThreadsAndScalarGiveTheSameRun) {
+  const Config c1 = small_jet(true, {"run.t_max=8"}), cs = small_jet(true, {"run.t_max=8", "run.kernel=scalar"});
+  Simulation a(c1, derive(c1)), b(c1, derive(c1)), s(cs, derive(cs));
+  b.set_min_slots_per_thread(1);  // 2 threads however few the active slots
+  s.set_min_slots_per_thread(1);
+  {
+    scenes::ThreadCount one(1);
+    while (!a.done()) a.step();
+  }
+  {
+    scenes::ThreadCount two(2);
+    while (!b.done()) b.step();
+    while (!s.done()) s.step();
+  }
+  expect_same_grains(a, b, "1 vs 2 threads");
+  expect_same_grains(a, s, "simd vs scalar");
+  EXPECT_EQ(a.contacts(), b.contacts());
+}
+
+// Through the binary: a jet long enough for a non-empty default window
+// (6000 grains: the window runs from t = 20.5 to the run's end at 45).
+namespace {
+
+int run_granjet(const std::string& args) {
+  const std::string cmd = std::string(GRANJET_BINARY) + " " + args + " >/dev/null 2>&1";
+  const int st = std::system(cmd.c_str());
+  return WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+}
+
+}  // namespace
+
+TEST(RigidJet, ProfilesEjectaAndSnapshotsAgreeWithSimulatingEveryGrain) {
+  char tmpl[] = "/tmp/granjet_rigid_XXXXXX";
+  const fs::path dir = mkdtemp(tmpl);
+  const std::string base =
+      "run --preset rheology --set jet.grains=6000 --set run.t_max=45 --set output.snapshot_every=20 "
+      "--set output.checkpoint_every=0 --threads 1 --quiet --overwrite ";
+  const auto full = (dir / "full.h5").string(), rigid = (dir / "rigid.h5").string();
+  ASSERT_EQ(run_granjet(base + "--output " + full), 0);
+  ASSERT_EQ(run_granjet(base + "--set run.rigid_jet=true --output " + rigid), 0);
+  auto ff = h5::File::open_read(full), fr = h5::File::open_read(rigid);
+  ASSERT_TRUE(ff.exists("profiles/phi")) << "the window should not be empty";
+
+  // Exact: bookkeeping, contacts, every snapshot (rigid grains at x0 + v t
+  // with bitwise the positions of the full run), the final state, ejecta.
+  for (const char* n : {"timeseries/grains", "timeseries/contacts", "ejecta/psi_counts", "final/id"})
+    EXPECT_EQ(ff.read_int(n), fr.read_int(n)) << n;
+  for (const char* n : {"snapshots/000000/x", "snapshots/000001/x", "snapshots/000001/v", "snapshots/000002/x",
+                        "final/x", "final/v", "final/w", "ejecta/removed/t"}) {
+    const auto a = ff.read_double(n), b = fr.read_double(n);
+    ASSERT_EQ(a.size(), b.size()) << n;
+    std::size_t diff = 0;
+    for (std::size_t k = 0; k < a.size(); ++k) diff += !same_bits(a[k], b[k]);
+    EXPECT_EQ(diff, 0u) << n;
+  }
+  // Within errors (they are equal but for the order of floating-point sums).
+  std::size_t compared = 0;
+  for (const char* n : {"phi", "v_r", "v_z", "T_g", "P", "D_rz", "mu_star", "I"}) {
+    const auto a = ff.read_double(std::string("profiles/") + n), b = fr.read_double(std::string("profiles/") + n);
+    const auto ea = ff.read_double(std::string("profiles/") + n + "_err");
+    const auto eb = fr.read_double(std::string("profiles/") + n + "_err");
+    ASSERT_EQ(a.size(), b.size()) << n;
+    for (std::size_t k = 0; k < a.size(); ++k) {
+      if (std::isnan(a[k]) || std::isnan(b[k])) {
+        EXPECT_EQ(std::isnan(a[k]), std::isnan(b[k])) << n << "[" << k << "]";
+        continue;
+      }
+      const double tol = 3.0 * std::hypot(ea[k], eb[k]) + 1e-12 * (std::fabs(a[k]) + 1.0);
+      EXPECT_LE(std::fabs(a[k] - b[k]), tol) << n << "[" << k << "]: " << a[k] << " vs " << b[k];
+      EXPECT_NEAR(a[k], b[k], 1e-9 * (std::fabs(a[k]) + 1e-3)) << n << "[" << k << "] (same dynamics)";
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 30u);
+  const auto ej_f = ff.open_group("ejecta"), ej_r = fr.open_group("ejecta");
+  EXPECT_EQ(ej_f.attr_int("removed"), ej_r.attr_int("removed"));
+  EXPECT_NEAR(ej_f.attr_double("psi_mean"), ej_r.attr_double("psi_mean"), 1e-12);
+  fs::remove_all(dir);
+}
+
+}  // namespace granjet

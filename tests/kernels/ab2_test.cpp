@@ -1,0 +1,93 @@
+// The AB2 kernels (SPEC §4): every SIMD path equals the double path bitwise
+// on random data, at every alignment and remainder; the drift of the rigid
+// jet equals the full update of a force-free grain in free flight.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <vector>
+
+#include "engine/jet.hpp"
+#include "kernels/ab2.hpp"
+
+namespace granjet::kernels {
+namespace {
+
+std::vector<double> random(std::size_t n, std::uint64_t seed, double scale) {
+  SplitMix64 g(seed);
+  std::vector<double> v(n);
+  for (auto& x : v) x = scale * (2.0 * double(g.next() >> 11) * 0x1.0p-53 - 1.0);
+  return v;
+}
+
+bool same(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+}
+
+template <class B>
+void check_paths(const char* arch) {
+  const double dt = 0.0019987;
+  for (std::size_t begin : {0u, 1u, 3u})
+    for (std::size_t end : {begin, begin + 1, begin + 7, begin + 8, begin + 17, std::size_t(1001)}) {
+      auto q = random(1024, 1, 50.0), r = random(1024, 2, 2.0), rp = random(1024, 3, 2.0);
+      auto q2 = q, rp2 = rp, f = random(1024, 4, 300.0);
+      ab2_component<double>(q.data(), r.data(), rp.data(), dt, begin, end);
+      ab2_component<B>(q2.data(), r.data(), rp2.data(), dt, begin, end);
+      EXPECT_TRUE(same(q, q2) && same(rp, rp2)) << arch << " ab2_component [" << begin << ", " << end << ")";
+      auto v = random(1024, 5, 1.0), ap = random(1024, 6, 300.0);
+      auto v2 = v, ap2 = ap;
+      ab2_from_force<double>(v.data(), f.data(), ap.data(), 10.0, dt, begin, end);
+      ab2_from_force<B>(v2.data(), f.data(), ap2.data(), 10.0, dt, begin, end);
+      EXPECT_TRUE(same(v, v2) && same(ap, ap2)) << arch << " ab2_from_force [" << begin << ", " << end << ")";
+      auto z = random(1024, 7, 400.0), z2 = z;
+      ab2_drift<double>(z.data(), -1.0, dt, begin, end);
+      ab2_drift<B>(z2.data(), -1.0, dt, begin, end);
+      EXPECT_TRUE(same(z, z2)) << arch << " ab2_drift [" << begin << ", " << end << ")";
+    }
+}
+
+TEST(Ab2, DefaultBatchPathEqualsDoublePathBitwise) { check_paths<BatchD>("default"); }
+
+TEST(Ab2, Avx2PathEqualsDoublePathBitwise) {
+#if defined(__AVX2__)
+  check_paths<xsimd::batch<double, xsimd::avx2>>("avx2");
+#else
+  GTEST_SKIP() << "this build has no AVX2";
+#endif
+}
+
+TEST(Ab2, Avx512PathEqualsDoublePathBitwise) {
+#if defined(__AVX512F__)
+  check_paths<xsimd::batch<double, xsimd::avx512f>>("avx512f");
+#else
+  GTEST_SKIP() << "this build has no AVX-512";
+#endif
+}
+
+TEST(Ab2, FirstStepWithEqualHistoryIsForwardEuler) {
+  std::vector<double> q{1.0, -2.0}, r{0.5, 4.0}, rp = r;
+  ab2_component<double>(q.data(), r.data(), rp.data(), 0.01, 0, 2);
+  EXPECT_DOUBLE_EQ(q[0], 1.0 + 0.01 * 0.5);
+  EXPECT_DOUBLE_EQ(q[1], -2.0 + 0.01 * 4.0);
+}
+
+TEST(Ab2, IsSecondOrderAdamsBashforth) {
+  std::vector<double> q{0.0}, r{3.0}, rp{1.0};
+  ab2_component<double>(q.data(), r.data(), rp.data(), 0.1, 0, 1);
+  EXPECT_DOUBLE_EQ(q[0], 0.1 * (1.5 * 3.0 - 0.5 * 1.0));
+  EXPECT_EQ(rp[0], 3.0) << "the history becomes the current rate";
+}
+
+TEST(Ab2, DriftEqualsFullUpdateOfAGrainInFreeFlight) {
+  // Thousands of steps of z += dt (3/2 v - 1/2 v_prev) with v = v_prev = -1,
+  // from heights across several binades: the drift gives the same bits.
+  auto z = random(512, 9, 300.0), z2 = z;
+  std::vector<double> v(512, -1.0), vp(512, -1.0);
+  for (int k = 0; k < 5000; ++k) {
+    ab2_component<BatchD>(z.data(), v.data(), vp.data(), 0.0019987, 0, 512);
+    ab2_drift<BatchD>(z2.data(), -1.0, 0.0019987, 0, 512);
+  }
+  EXPECT_TRUE(same(z, z2));
+}
+
+}  // namespace
+}  // namespace granjet::kernels
