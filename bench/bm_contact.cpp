@@ -50,7 +50,9 @@ void BM_Contact(benchmark::State& st) {
   const std::size_t n = std::size_t(st.range(0));
   Pairs p = pairs(n);  // a copy: the history is advanced in place
   const ContactParams cp = params();
-  constexpr std::size_t W = std::is_same_v<T, double> ? 1 : T::size;
+  constexpr std::size_t W = [] {
+    if constexpr (std::is_same_v<T, double>) return std::size_t(1); else return std::size_t(T::size);
+  }();
   for (auto _ : st) {
     for (std::size_t k = 0; k + W <= n; k += W) {
       using granjet::kernels::load;

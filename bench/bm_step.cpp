@@ -4,6 +4,8 @@
 #include <benchmark/benchmark.h>
 #include <omp.h>
 
+#include <algorithm>
+
 #include "bench/scenes.hpp"
 
 namespace {
@@ -17,11 +19,14 @@ void BM_StepImpact(benchmark::State& st) {
   if (!rigid) sim.release_all_rigid();
   omp_set_num_threads(threads);
   sim.step();  // the first step of the copy may rebuild
-  double ps = 0;
+  const auto rebuilds0 = sim.neighbours().rebuilds();
+  double ps = 0, steps = 0;
   for (auto _ : st) {
     sim.step();
     ps += granjet::bench::particles(sim);
+    ++steps;
   }
+  st.counters["steps_per_rebuild"] = steps / double(std::max<std::int64_t>(1, sim.neighbours().rebuilds() - rebuilds0));
   st.counters["particle_steps_per_s"] = benchmark::Counter(ps, benchmark::Counter::kIsRate);
   st.counters["ns_per_particle_step"] =
       benchmark::Counter(ps * 1e-9, benchmark::Counter::kIsRate | benchmark::Counter::kInvert);
@@ -37,7 +42,6 @@ BENCHMARK(BM_StepImpact)
     ->Args({2, 1})
     ->Args({1, 0})
     ->Args({2, 0})
-    ->MinTime(1.0)
     ->UseRealTime();
 
 }  // namespace
