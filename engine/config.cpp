@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <numbers>
@@ -517,7 +518,7 @@ toml::value parse_toml(std::istream& in, const std::string& origin) {
   try {
     return toml::parse(in, origin);
   } catch (const std::exception& e) {
-    throw BadInput(origin + ": not valid TOML: " + e.what());
+    throw BadInput(origin + ": not valid TOML: " + toml_error_line(e.what()));
   }
 }
 
@@ -714,6 +715,9 @@ void ConfigBuilder::preset(const std::string& name) {
 }
 
 void ConfigBuilder::file(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw BadInput(path + ": is a directory, not a configuration file (TOML)");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw BadInput(path + ": cannot open the configuration file for reading");
   impl_->layers.push_back(parse_layer(parse_toml(in, path), path));
@@ -749,6 +753,53 @@ const std::vector<std::string>& config_keys() {
     return v;
   }();
   return keys;
+}
+
+std::string toml_error_line(const std::string& what) {
+  auto squeeze = [](std::string_view t) {
+    std::string o;
+    for (const char c : t) {
+      const auto u = static_cast<unsigned char>(c);
+      const char k = (u < 0x20 || u == 0x7f) ? (c == '\t' ? ' ' : '?') : c;
+      if (!(k == ' ' && (o.empty() || o.back() == ' '))) o += k;
+    }
+    while (!o.empty() && o.back() == ' ') o.pop_back();
+    return o;
+  };
+  // toml11: "[error] toml::parse_x: reason", " --> file", " 12 | source",
+  // "    |    ^--- note", "Hint: ...".
+  std::string reason, spots, hints, line_no;
+  std::istringstream in(what);
+  for (std::string line; std::getline(in, line);) {
+    if (reason.empty() && line.rfind("[error] ", 0) == 0) {
+      std::string_view r = std::string_view(line).substr(8);
+      const auto colon = r.find(": ");
+      if (colon != std::string_view::npos && r.substr(0, colon).find(' ') == std::string_view::npos &&
+          r.substr(0, colon).find_first_of("_:") != std::string_view::npos)
+        r.remove_prefix(colon + 2);  // toml11's function name
+      reason = squeeze(r);
+    } else if (line.rfind("Hint: ", 0) == 0) {
+      hints += (hints.empty() ? "" : "; ") + squeeze(std::string_view(line).substr(6));
+    } else if (const auto bar = line.find('|'); bar != std::string::npos) {
+      const std::string left = trim(std::string_view(line).substr(0, bar));
+      const std::string_view right = std::string_view(line).substr(bar + 1);
+      const auto mark = right.find_first_of("^~");
+      if (!left.empty() && std::all_of(left.begin(), left.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+        line_no = left;
+      } else if (left.empty() && mark != std::string_view::npos && !line_no.empty()) {
+        const auto note = right.find_first_not_of("^~-", mark);
+        spots += (spots.empty() ? "" : "; ") + std::string("line ") + line_no + ", column " +
+                 std::to_string(mark) + (note == std::string_view::npos ? "" : ": " + squeeze(right.substr(note)));
+      }
+    }
+  }
+  if (reason.empty()) return squeeze(what);
+  return reason + (spots.empty() ? "" : " (" + spots + ")") + (hints.empty() ? "" : "; hint: " + hints);
+}
+
+std::string exclusive_partner(const std::string& key) {
+  const auto p = partner_of(key);
+  return p ? std::string(*p) : std::string();
 }
 
 std::string canonical_text(const Config& cfg, bool for_hash) {

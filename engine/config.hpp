@@ -111,6 +111,13 @@ class ConfigBuilder {
 
 /// Every valid key as "section.key", sorted.
 const std::vector<std::string>& config_keys();
+/// toml11's multi-line parse report as one line: what is wrong, where (line,
+/// column and toml11's note on the spot) and its hints on what is allowed;
+/// control bytes of the source become '?'.
+std::string toml_error_line(const std::string& toml11_what);
+/// The other key of an exclusive pair (integration.dt / dt_fraction, run.t_max
+/// / steps), or "" when `key` has none.
+std::string exclusive_partner(const std::string& key);
 
 /// The canonical TOML text of a resolved configuration: every key, sorted,
 /// numbers in their shortest round-trip form; unset optionals are omitted.

@@ -2,15 +2,18 @@
 // O(steps); every file is written under a temporary name and renamed.
 #include "engine/runner.hpp"
 
+#include <fcntl.h>
 #include <omp.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -19,6 +22,7 @@
 #include <sstream>
 
 #include "engine/analyser.hpp"
+#include "engine/blowup.hpp"
 #include "engine/ejecta.hpp"
 #include "engine/errors.hpp"
 #include "engine/io_hdf5.hpp"
@@ -148,6 +152,66 @@ void rename_into_place(const std::string& tmp, const std::string& path) {
   }
 }
 
+// Writes `data` to `path` (created or truncated) with checked POSIX calls and
+// fsync, so that a full disk or a file-size limit (EFBIG; SIGXFSZ is ignored)
+// is an error naming the file; on error the partial file is removed.
+void write_whole_file(const std::string& path, const char* data, std::size_t size) {
+  auto fail = [&](int err, int fd) {
+    if (fd >= 0) ::close(fd);
+    std::error_code ec;
+    fs::remove(path, ec);
+    const bool full = err == ENOSPC || err == EFBIG || err == EDQUOT;
+    const std::size_t tmp = path.rfind(".tmp-");
+    const std::string shown = tmp == std::string::npos ? "'" + path + "'"
+                                                       : "'" + path.substr(0, tmp) + "' (via '" + path + "')";
+    throw std::runtime_error("cannot write " + shown + ": " + std::strerror(err) +
+                             (full ? " (the disk is full or a file-size limit is reached; files already finished "
+                                     "are intact, free space and rerun the same command)"
+                                   : ""));
+  };
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) fail(errno, -1);
+  for (std::size_t done = 0; done < size;) {
+    const ssize_t n = ::write(fd, data + done, size - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) fail(n < 0 ? errno : EIO, fd);
+    done += std::size_t(n);
+  }
+  if (::fsync(fd) != 0 && errno != EINVAL) fail(errno, fd);
+  if (::close(fd) != 0) fail(errno, -1);
+}
+
+// An HDF5 file built in memory (core driver, no backing store), then saved
+// whole by write_whole_file. HDF5 1.10 writing straight to disk cannot
+// recover from a failed write: its close fails too and the library crashes
+// at exit; here a write error is only an exception.
+class MemoryFile : public h5::Node {
+ public:
+  MemoryFile() : h5::Node(create()) {}
+  void save(const std::string& path) {
+    if (H5Fflush(id(), H5F_SCOPE_GLOBAL) < 0) throw std::runtime_error("HDF5: cannot flush the in-memory file");
+    const ssize_t n = H5Fget_file_image(id(), nullptr, 0);
+    if (n < 0) throw std::runtime_error("HDF5: cannot take the in-memory file's image");
+    std::vector<char> image(static_cast<std::size_t>(n));
+    if (H5Fget_file_image(id(), image.data(), image.size()) != n)
+      throw std::runtime_error("HDF5: cannot copy the in-memory file's image");
+    write_whole_file(path, image.data(), image.size());
+  }
+
+ private:
+  static h5::Handle create() {
+    static int serial = 0;  // core files are known to HDF5 by name: one name each
+    const std::string name = "granjet-memory-" + std::to_string(::getpid()) + "-" + std::to_string(serial++) + ".h5";
+    h5::Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    h5::Handle fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
+    H5Pset_fapl_core(fapl.id(), std::size_t(1) << 20, 0);
+    H5Pset_obj_track_times(fcpl.id(), 0);  // as h5::File::create: equal runs give equal objects
+    const hid_t f = H5Fcreate(name.c_str(), H5F_ACC_TRUNC, fcpl.id(), fapl.id());
+    if (f < 0) throw std::runtime_error("HDF5: cannot create a file in memory");
+    return h5::Handle(f, H5Fclose);
+  }
+};
+
 void write_root_attrs(h5::Node& root, const Config& cfg, const std::string& status) {
   root.attr("granjet_version", std::string(GRANJET_VERSION));
   root.attr("schema_version", kSchemaVersion);
@@ -258,11 +322,8 @@ void write_xdmf(const std::string& path, const std::string& h5path, const std::v
   o << "    </Grid>\n    <Grid Name=\"final\" GridType=\"Collection\" CollectionType=\"Temporal\">\n"
     << xdmf_grid(h5name, "/final", final_state) << "    </Grid>\n  </Domain>\n</Xdmf>\n";
   const std::string tmp = temp_name(path);
-  {
-    std::ofstream f(tmp);
-    f << o.str();
-    if (!f) throw std::runtime_error("cannot write '" + tmp + "'");
-  }
+  const std::string text = o.str();
+  write_whole_file(tmp, text.data(), text.size());
   rename_into_place(tmp, path);
 }
 
@@ -277,7 +338,7 @@ void write_run_file(const std::string& path, const Simulation& sim, const Accumu
   const std::string tmp = temp_name(path);
   const Snapshot final_state = take_snapshot(sim);
   try {
-    auto f = h5::File::create(tmp);
+    MemoryFile f;
     write_root_attrs(f, sim.config(), status);
     write_constants(f.group("constants"), sim);
     write_timeseries(f.group("timeseries"), acc.ts);
@@ -290,8 +351,7 @@ void write_run_file(const std::string& path, const Simulation& sim, const Accumu
       write_snapshot(snaps.group(name), acc.snapshots[k]);
     }
     write_snapshot(f.group("final"), final_state);
-    f.flush();
-    f.close();
+    f.save(tmp);
   } catch (...) {
     std::error_code ec;
     fs::remove(tmp, ec);
@@ -307,7 +367,7 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
                       const std::string& status) {
   const std::string tmp = temp_name(path);
   try {
-    auto f = h5::File::create(tmp);
+    MemoryFile f;
     write_root_attrs(f, sim.config(), status);
     auto st = f.group("state");
     st.attr("step", sim.step_index());
@@ -315,7 +375,6 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
     st.attr("grains_alive", sim.grains_in_run());
     auto& ps = sim.particles_mut();
     st.attr("n_wall", std::int64_t(ps.n_wall));
-    st.attr("n_rigid", std::int64_t(ps.n_rigid));  // run.rigid_jet: the rigid tail of the slots
     auto pg = st.group("particles");
     std::size_t k = 0;
     const auto& names = ParticleStore::double_field_names();
@@ -364,8 +423,7 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
       std::snprintf(name, sizeof name, "%06zu", s);
       write_snapshot(snaps.group(name), acc.snapshots[s]);
     }
-    f.flush();
-    f.close();
+    f.save(tmp);
   } catch (...) {
     std::error_code ec;
     fs::remove(tmp, ec);
@@ -381,7 +439,6 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   auto pg = st.open_group("particles");
   const auto ids = pg.read_int("id");
   ps.n_wall = std::size_t(st.attr_int("n_wall"));
-  ps.n_rigid = std::size_t(st.attr_int("n_rigid"));
   ps.resize(ids.size());
   for (std::size_t s = 0; s < ids.size(); ++s) ps.id[s] = std::uint32_t(ids[s]);
   const auto alive = pg.read_int("alive");
@@ -439,6 +496,52 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   acc.snapshots.clear();
   auto snaps = f.open_group("snapshots");
   for (const auto& name : snaps.children()) acc.snapshots.push_back(read_snapshot(snaps.open_group(name)));
+}
+
+// --initial: grains overlapping by more than this (in d) are bad input; a
+// run's own contacts overlap by a few per cent of d.
+constexpr double kMaxInitialOverlap = 0.3;
+
+struct Overlap {
+  std::size_t a = 0, b = 0, count = 0;  // the worst pair (indices) and how many pairs exceed the limit
+  double xi = 0;
+};
+
+// Pairs closer than d - kMaxInitialOverlap, O(N log N): the grains sorted by
+// their cell of side d, each compared with the grains of its own and the 26
+// neighbouring cells (found by binary search), never all pairs.
+Overlap excess_overlaps(const std::vector<std::array<double, 3>>& x) {
+  struct Cell {
+    std::array<std::int64_t, 3> c;
+    std::uint32_t k;
+  };
+  constexpr double kFar = 0x1p50;  // beyond any domain: clamped, so c + 1 cannot overflow
+  std::vector<Cell> cells(x.size());
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    cells[k].k = std::uint32_t(k);
+    for (int a = 0; a < 3; ++a) cells[k].c[std::size_t(a)] = std::int64_t(std::clamp(std::floor(x[k][std::size_t(a)]), -kFar, kFar));
+  }
+  auto by_cell = [](const Cell& p, const Cell& q) { return p.c < q.c; };
+  std::sort(cells.begin(), cells.end(), [](const Cell& p, const Cell& q) { return p.c < q.c || (p.c == q.c && p.k < q.k); });
+  const double r_min = 1.0 - kMaxInitialOverlap;
+  Overlap o;
+  for (const Cell& me : cells)
+    for (std::int64_t dx = -1; dx <= 1; ++dx)
+      for (std::int64_t dy = -1; dy <= 1; ++dy)
+        for (std::int64_t dz = -1; dz <= 1; ++dz) {
+          const Cell key{{me.c[0] + dx, me.c[1] + dy, me.c[2] + dz}, 0};
+          const auto [b, e] = std::equal_range(cells.begin(), cells.end(), key, by_cell);
+          for (auto it = b; it != e; ++it) {
+            if (it->k <= me.k) continue;  // each pair once
+            const auto &p = x[me.k], &q = x[it->k];
+            const double r2 = (p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]);
+            if (!(r2 < r_min * r_min)) continue;
+            ++o.count;
+            const double xi = 1.0 - std::sqrt(r2);
+            if (xi > o.xi) o.xi = xi, o.a = me.k, o.b = it->k;
+          }
+        }
+  return o;
 }
 
 bool same_run(const std::optional<FileStatus>& st, const std::string& hash) {
@@ -510,7 +613,7 @@ InitialGrains read_initial(const std::string& path, const std::string& group) {
     std::vector<std::int64_t> seen;
     for (std::size_t k = 0; k < n; ++k) {
       if (type[k] != 0) continue;
-      if (id[k] < 0 || id[k] > 0x7fffffff) throw bad(group + "/id holds " + std::to_string(id[k]) + "; ids must be non-negative");
+      if (id[k] < 0 || id[k] > 0x7fffffff) throw bad(group + "/id holds " + std::to_string(id[k]) + "; ids must be non-negative and at most 2147483647");
       seen.push_back(id[k]);
       g.id.push_back(std::uint32_t(id[k]));
       g.x.push_back({x[3 * k], x[3 * k + 1], x[3 * k + 2]});
@@ -521,6 +624,18 @@ InitialGrains read_initial(const std::string& path, const std::string& group) {
     auto dup = std::adjacent_find(seen.begin(), seen.end());
     if (dup != seen.end()) throw bad(group + "/id holds " + std::to_string(*dup) + " twice; ids must be unique");
     if (g.id.empty()) throw bad(group + " holds no grains (type 0)");
+    if (const Overlap o = excess_overlaps(g.x); o.count > 0) {
+      auto at = [&](std::size_t k) {
+        std::ostringstream s;
+        s << std::setprecision(6) << "(" << g.x[k][0] << ", " << g.x[k][1] << ", " << g.x[k][2] << ")";
+        return s.str();
+      };
+      std::ostringstream m;
+      m << std::setprecision(4) << group << ": grains " << g.id[o.a] << " at " << at(o.a) << " and " << g.id[o.b]
+        << " at " << at(o.b) << " overlap by " << o.xi << " d; at most " << kMaxInitialOverlap
+        << " d is allowed (" << o.count << (o.count == 1 ? " pair exceeds" : " pairs exceed") << " it)";
+      throw bad(m.str());
+    }
   } catch (const BadInput&) {
     throw;
   } catch (const std::exception& e) {
@@ -597,7 +712,9 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
 
   const double dt = der.contact.dt;
   ContactBuffer cb;
+  const double xi_limit = blowup_overlap_limit(cfg);
   sim.set_observer([&](const Simulation& s) {
+    check_blowup(s, xi_limit);  // throws RunFailure: the run is written with status failed
     const std::int64_t gs = s.global_step();
     const double fz = s.target_force_z();
     if (der.timeseries_stride > 0 && gs % der.timeseries_stride == 0) {
@@ -626,6 +743,9 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
 
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
+  // Over a file-size limit write() must fail with EFBIG (reported, exit 1)
+  // rather than SIGXFSZ killing the run mid-write.
+  std::signal(SIGXFSZ, SIG_IGN);
   g_signal = 0;
   const bool tty = ::isatty(2) != 0;
   // A plain line every 30 s in a log; an ensemble asks its runs for more.

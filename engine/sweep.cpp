@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -55,16 +56,26 @@ std::string name_value(const std::string& t) {
 }
 
 Sweep load_sweep(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    throw BadInput("sweep file " + path + ": is a directory, not a sweep file (TOML)");
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream text;
+  if (in) text << in.rdbuf();
+  if (!in || in.bad()) throw BadInput("sweep file " + path + ": cannot be read");
+  return load_sweep_text(text.str(), path);
+}
+
+Sweep load_sweep_text(const std::string& text, const std::string& path) {
   namespace fs = std::filesystem;
   Sweep sw;
   sw.path = path;
-  std::ifstream in(path);
-  if (!in) throw BadInput("sweep file " + path + ": cannot be read");
   toml::value root;
   try {
+    std::istringstream in(text);
     root = toml::parse(in, path);
   } catch (const std::exception& e) {
-    throw BadInput("sweep file " + path + ": not valid TOML: " + e.what());
+    throw BadInput("sweep file " + path + ": not valid TOML: " + toml_error_line(e.what()));
   }
   std::vector<std::string> bad;
   const std::string where = "sweep file " + path;
@@ -116,9 +127,20 @@ Sweep load_sweep(const std::string& path) {
               bad.push_back(kw + ": step must be a positive integer");
             else if (to < from)
               bad.push_back(kw + ": empty axis (to < from)");
+            else if ((static_cast<std::uint64_t>(to) - static_cast<std::uint64_t>(from)) /
+                         static_cast<std::uint64_t>(step) >= kMaxSweepRuns)
+              bad.push_back(kw + ": the range {from = " + std::to_string(from) + ", to = " + std::to_string(to) +
+                            ", step = " + std::to_string(step) + "} has more than " +
+                            std::to_string(kMaxSweepRuns) + " values (at most " + std::to_string(kMaxSweepRuns) +
+                            " runs in a sweep)");
             else {
+              // Counted, not stepped to `to`: x += step may not pass INT64_MAX.
+              const std::uint64_t n =
+                  (static_cast<std::uint64_t>(to) - static_cast<std::uint64_t>(from)) / static_cast<std::uint64_t>(step) + 1;
               std::vector<std::string> values;
-              for (std::int64_t x = from; x <= to; x += step) values.push_back(std::to_string(x));
+              for (std::uint64_t k = 0; k < n; ++k)
+                values.push_back(std::to_string(static_cast<std::int64_t>(static_cast<std::uint64_t>(from) +
+                                                                          k * static_cast<std::uint64_t>(step))));
               sw.axes.emplace_back(key, values);
             }
           } else {
@@ -133,6 +155,35 @@ Sweep load_sweep(const std::string& path) {
     }
   }
   if (!known_key(sw.replicate)) bad.push_back(where + ": replicate = \"" + sw.replicate + "\" is not a configuration key");
+  // [set] is one layer and so are the axes: an exclusive pair in either is
+  // bad input (SPEC §11), not settled by key order.
+  auto check_exclusive = [&](const auto& table, const std::string& what) {
+    for (const auto& entry : table) {
+      const std::string p = exclusive_partner(entry.first);
+      if (entry.first < p &&
+          std::any_of(table.begin(), table.end(), [&](const auto& e) { return e.first == p; }))
+        bad.push_back(where + ": " + what + " gives both \"" + entry.first + "\" and \"" + p +
+                      "\"; give only one of them");
+    }
+  };
+  check_exclusive(sw.set, "[set]");
+  check_exclusive(sw.axes, "[axes]");
+  // Each run needs its own name (its file): repeated values, or two spellings
+  // of one value (0.5 and 5e-1, 2 and 2.0), would make two runs write one file.
+  std::size_t total_runs = 1;
+  for (auto& [key, values] : sw.axes) {
+    std::vector<std::string> names;
+    for (const auto& v : values) names.push_back(name_value(v));
+    std::sort(names.begin(), names.end());
+    const auto dup = std::adjacent_find(names.begin(), names.end());
+    if (dup != names.end())
+      bad.push_back(where + ": axis \"" + key + "\" repeats the value " + *dup +
+                    " (each run needs its own name and file)");
+    total_runs = std::min(total_runs * values.size(), kMaxSweepRuns + 1);  // no overflow: both factors bounded
+  }
+  if (total_runs > kMaxSweepRuns)
+    bad.push_back(where + ": the axes expand to more than " + std::to_string(kMaxSweepRuns) +
+                  " runs; at most " + std::to_string(kMaxSweepRuns) + " runs in a sweep");
   if (!bad.empty()) throw BadInput(bad);
   std::sort(sw.set.begin(), sw.set.end());
   std::sort(sw.axes.begin(), sw.axes.end());

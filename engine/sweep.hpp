@@ -33,6 +33,11 @@ struct Sweep {
 /// Throws BadInput naming the file and each problem (syntax, unknown key,
 /// empty axis, a bad value in any run) before any run starts.
 Sweep load_sweep(const std::string& path);
+/// As load_sweep, from the file's text; `path` names it in messages and
+/// anchors a relative `config` (the fuzz target's entry point).
+Sweep load_sweep_text(const std::string& text, const std::string& path);
+/// At most this many runs in one sweep (a larger product of axes is bad input).
+inline constexpr std::size_t kMaxSweepRuns = 10000;
 
 /// "0.5", "3", "true", "locked": a TOML value as it appears in a run's name.
 std::string name_value(const std::string& toml_value);
