@@ -496,12 +496,11 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
           flush();
           while (e >= start[s + 1]) ++s;
         }
+        // x - f is x + (-f) exactly: a sign multiply instead of a branch
+        // that mispredicts half the time, bitwise the same.
         const std::uint32_t p = inc[e] >> 1;
-        if (inc[e] & 1u) {
-          fx -= pl_.fx[p], fy -= pl_.fy[p], fz -= pl_.fz[p];
-        } else {
-          fx += pl_.fx[p], fy += pl_.fy[p], fz += pl_.fz[p];
-        }
+        const double sg = (inc[e] & 1u) ? -1.0 : 1.0;
+        fx += sg * pl_.fx[p], fy += sg * pl_.fy[p], fz += sg * pl_.fz[p];
         tx += pl_.tx[p], ty += pl_.ty[p], tz += pl_.tz[p];
         any = true;
       }
@@ -516,11 +515,8 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
     double gx = ps_.fx[w] + f.x, gy = ps_.fy[w] + f.y, gz = ps_.fz[w] + f.z;
     for (std::uint32_t e = wall_bond_start_[w]; e < wall_bond_start_[w + 1]; ++e) {
       const std::uint32_t k = wall_bond_[e] >> 1;
-      if (wall_bond_[e] & 1u) {
-        gx -= bfx_[k], gy -= bfy_[k], gz -= bfz_[k];
-      } else {
-        gx += bfx_[k], gy += bfy_[k], gz += bfz_[k];
-      }
+      const double sg = (wall_bond_[e] & 1u) ? -1.0 : 1.0;
+      gx += sg * bfx_[k], gy += sg * bfy_[k], gz += sg * bfz_[k];
     }
     ps_.fx[w] = gx, ps_.fy[w] = gy, ps_.fz[w] = gz;
   }

@@ -196,3 +196,36 @@ TEST(RigidJet, ProfilesEjectaAndSnapshotsAgreeWithSimulatingEveryGrain) {
 }
 
 }  // namespace granjet
+
+namespace granjet {
+
+TEST(RigidJet, InterruptedRunResumesToTheSameDatasets) {
+  // The rigid tail and the slacks are in the checkpoint: a run interrupted
+  // while the jet is still rigid resumes bitwise.
+  char tmpl[] = "/tmp/granjet_rigid_XXXXXX";
+  const fs::path dir = mkdtemp(tmpl);
+  const std::string jet =
+      "run --preset rheology --set jet.grains=2000 --set jet.diameter=8 --set target.diameter=12 "
+      "--set run.t_max=60 --set output.snapshot_every=10 --set run.rigid_jet=true --threads 1 --quiet ";
+  const auto ref = (dir / "ref.h5").string(), out = (dir / "res.h5").string();
+  ASSERT_EQ(run_granjet(jet + "--set output.checkpoint_every=0 --output " + ref), 0);
+  const std::string args = jet + "--set output.checkpoint_every=2 --output " + out;
+  const int st = std::system(("timeout --preserve-status -s INT 2 " + std::string(GRANJET_BINARY) + " " + args +
+                              " >/dev/null 2>&1").c_str());
+  if (WEXITSTATUS(st) == 0) GTEST_SKIP() << "the run finished before the signal";
+  ASSERT_EQ(WEXITSTATUS(st), 130);
+  ASSERT_TRUE(fs::exists(out + ".ckpt"));
+  ASSERT_EQ(run_granjet(args), 0);
+  auto fa = h5::File::open_read(ref), fb = h5::File::open_read(out);
+  for (const char* n : {"final/x", "final/v", "final/w", "timeseries/kinetic_energy", "timeseries/contacts",
+                        "ejecta/removed/v", "analysis/raw/M/sum_fr"}) {
+    const auto a = fa.read_double(n), b = fb.read_double(n);
+    ASSERT_EQ(a.size(), b.size()) << n;
+    std::size_t diff = 0;
+    for (std::size_t k = 0; k < a.size(); ++k) diff += !same_bits(a[k], b[k]);
+    EXPECT_EQ(diff, 0u) << n;
+  }
+  fs::remove_all(dir);
+}
+
+}  // namespace granjet
