@@ -375,6 +375,7 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
     st.attr("grains_alive", sim.grains_in_run());
     auto& ps = sim.particles_mut();
     st.attr("n_wall", std::int64_t(ps.n_wall));
+    st.attr("n_rigid", std::int64_t(ps.n_rigid));  // run.rigid_jet: the rigid tail of the slots
     auto pg = st.group("particles");
     std::size_t k = 0;
     const auto& names = ParticleStore::double_field_names();
@@ -439,6 +440,7 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   auto pg = st.open_group("particles");
   const auto ids = pg.read_int("id");
   ps.n_wall = std::size_t(st.attr_int("n_wall"));
+  ps.n_rigid = std::size_t(st.attr_int("n_rigid"));
   ps.resize(ids.size());
   for (std::size_t s = 0; s < ids.size(); ++s) ps.id[s] = std::uint32_t(ids[s]);
   const auto alive = pg.read_int("alive");
