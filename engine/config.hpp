@@ -50,7 +50,7 @@ struct Config {
     std::optional<std::int64_t> steps;
     std::int64_t threads = 0;  // 0: all cores
     KernelChoice kernel = KernelChoice::Auto;
-    bool rigid_jet = false;
+    bool rigid_jet = true;  // bitwise the dynamics of simulating every grain (tests/engine/rigid_jet_test.cpp)
     bool operator==(const Run&) const = default;
   } run;
   struct Analysis {

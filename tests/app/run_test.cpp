@@ -120,11 +120,19 @@ TEST(EndToEnd, SmallJetConservesGrainsAndMomentum) {
 
 TEST(EndToEnd, OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical) {
   TempDir dir;
+  // A step uses one thread per 2,500 active slots by default; make this small
+  // jet really use both.
+  setenv("GRANJET_MIN_SLOTS_PER_THREAD", "1", 1);
   ASSERT_EQ(run(kSmallJet + "--threads 1 --output " + (dir / "t1.h5")).status, 0);
   ASSERT_EQ(run(kSmallJet + "--threads 2 --output " + (dir / "t2.h5")).status, 0);
   ASSERT_EQ(run(kSmallJet + "--threads 2 --set run.kernel=scalar --output " + (dir / "scalar.h5")).status, 0);
   expect_same_datasets(dir / "t1.h5", dir / "t2.h5", kCompared);
   expect_same_datasets(dir / "t1.h5", dir / "scalar.h5", kCompared);
+  ASSERT_EQ(run(kSmallJet + "--threads 2 --set run.rigid_jet=false --output " + (dir / "full.h5")).status, 0);
+  unsetenv("GRANJET_MIN_SLOTS_PER_THREAD");
+  // The rigid jet moves every grain bitwise as simulating every grain does.
+  expect_same_datasets(dir / "t1.h5", dir / "full.h5", {"final/x", "final/v", "final/w", "final/id",
+                                                         "ejecta/removed/v", "timeseries/contacts"});
 }
 
 TEST(EndToEnd, CompleteOutputIsNotRunAgainAndOtherOutputIsRefused) {

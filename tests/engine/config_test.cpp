@@ -81,7 +81,7 @@ TEST(Config, DefaultsAreSpecValues) {
   EXPECT_FALSE(c.run.steps.has_value());
   EXPECT_EQ(c.run.threads, 0);
   EXPECT_EQ(c.run.kernel, KernelChoice::Auto);
-  EXPECT_FALSE(c.run.rigid_jet);
+  EXPECT_TRUE(c.run.rigid_jet);
   EXPECT_FALSE(c.analysis.dz.has_value());
   EXPECT_FALSE(c.analysis.dr.has_value());
   EXPECT_EQ(c.analysis.bins, 6);
@@ -170,14 +170,14 @@ TEST(Config, FileLayerIsRead) {
   const std::string path = ::testing::TempDir() + "granjet_config_test.toml";
   {
     std::ofstream f(path);
-    f << "[contact]\nmu = 0.0\n[run]\nrigid_jet = true\nkernel = \"scalar\"\n";
+    f << "[contact]\nmu = 0.0\n[run]\nrigid_jet = false\nkernel = \"scalar\"\n";
   }
   ConfigBuilder b;
   b.file(path);
   const Config c = b.resolve();
   std::remove(path.c_str());
   EXPECT_DOUBLE_EQ(c.contact.mu, 0.0);
-  EXPECT_TRUE(c.run.rigid_jet);
+  EXPECT_FALSE(c.run.rigid_jet);
   EXPECT_EQ(c.run.kernel, KernelChoice::Scalar);
 }
 
@@ -270,13 +270,13 @@ TEST(Config, SetNeedsSectionDotKeyEqualsValue) {
 
 TEST(Config, SetValueIsTomlElseString) {
   const Config c = with_sets({"output.file=runs/a b.h5", "run.kernel=avx2", "target.rotation=\"locked\"",
-                              "analysis.contact_binning=grain_centre", "run.rigid_jet=true",
+                              "analysis.contact_binning=grain_centre", "run.rigid_jet=false",
                               "jet.seed=7"});
   EXPECT_EQ(c.output.file, "runs/a b.h5");
   EXPECT_EQ(c.run.kernel, KernelChoice::Avx2);
   EXPECT_EQ(c.target.rotation, Rotation::Locked);
   EXPECT_EQ(c.analysis.contact_binning, ContactBinning::GrainCentre);
-  EXPECT_TRUE(c.run.rigid_jet);
+  EXPECT_FALSE(c.run.rigid_jet);
   EXPECT_EQ(c.jet.seed, 7);
   EXPECT_EQ(with_sets({"output.file=2024"}).output.file, "2024");
   ConfigBuilder b;
