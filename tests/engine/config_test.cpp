@@ -522,7 +522,7 @@ TEST(Config, CanonicalTextIsSortedTomlWithFloatsAsFloats) {
   EXPECT_EQ(t.rfind("preset = \"rheology\"\n", 0), 0u) << t;
   EXPECT_TRUE(contains(t, "\n[jet]\ndiameter = 10.0\ngrains = 20000\nphi_tilde = 0.5\nseed = 1\nz_start = 1.5\n")) << t;
   EXPECT_TRUE(contains(t, "dt_fraction = 0.02\n")) << t;
-  EXPECT_TRUE(contains(t, "rigid_jet = false\n")) << t;
+  EXPECT_TRUE(contains(t, "rigid_jet = true\n")) << t;
   EXPECT_TRUE(contains(t, "rotation = \"free\"\n")) << t;
   EXPECT_FALSE(contains(t, "threads")) << t;  // 0, all cores: unset
   EXPECT_FALSE(contains(t, "[domain]")) << t;
@@ -560,7 +560,7 @@ TEST(Config, HashIsFnv1aOfHashTextAndIgnoresRunAndOutputChoices) {
                                       "output.snapshot_every=0"})));
   EXPECT_NE(h, config_hash(with_sets({"contact.mu=0.25"})));
   EXPECT_NE(h, config_hash(with_sets({"jet.seed=2"})));
-  EXPECT_NE(h, config_hash(with_sets({"run.rigid_jet=true"})));
+  EXPECT_NE(h, config_hash(with_sets({"run.rigid_jet=false"})));
   // Derived values equal to given ones: the same configuration, the same hash.
   char k_t[64];
   std::snprintf(k_t, sizeof k_t, "contact.k_t=%.17g", 0.2 * base.contact.k_n);
