@@ -31,6 +31,14 @@ case "$mode" in
     exec granjet run --output granjet.h5 "$@"
     ;;
   test)
+    # A short benchmark whose figures CI can plot over commits (nothing is
+    # asserted on timing), then the whole pipeline on two tiny runs, then
+    # the test suite.
+    echo "== CI benchmark (Google Benchmark JSON) =="
+    bash "$here/perf/ci_bench.sh" "$build"
+    echo "== validation pipeline, quick =="
+    GRANJET="$build/granjet" bash "$here/scripts/validate.sh" --quick --no-lammps
+    echo "== tests =="
     cd "$build"
     ctest --output-on-failure -j "$jobs" --timeout 600
     ;;
