@@ -12,6 +12,7 @@
 #include "engine/analyser.hpp"
 #include "engine/config.hpp"
 #include "engine/derived.hpp"
+#include "engine/sampling.hpp"
 #include "engine/simulation.hpp"
 
 namespace granjet {
@@ -24,11 +25,7 @@ struct JetState {
   Derived der;
   std::unique_ptr<Simulation> sim;
   std::unique_ptr<Analyser> an;
-  // As engine/runner.cpp's ContactBuffer: the copy of the touching pairs is
-  // part of what a sample costs.
-  std::vector<std::uint32_t> i, j;
-  std::vector<double> fx, fy, fz;
-  std::vector<std::uint8_t> is_grain;
+  SampleBuffers buffers;  // the copy of the touching pairs is part of a sample's cost
 };
 
 constexpr double kSetupTime = 60.0;
@@ -68,26 +65,7 @@ JetState& jet_state() {
 
 /// One sample exactly as the runner takes it: the view (copying the touching
 /// pairs), then Analyser::sample.
-void sample_once(JetState& s) {
-  const auto& ps = s.sim->particles();
-  const auto& pl = s.sim->pairs();
-  s.is_grain.resize(ps.size());
-  for (std::size_t k = 0; k < ps.size(); ++k) s.is_grain[k] = (k >= ps.n_wall && ps.alive[k]) ? 1 : 0;
-  s.i.clear(), s.j.clear(), s.fx.clear(), s.fy.clear(), s.fz.clear();
-  for (std::uint32_t p : pl.touching) {
-    s.i.push_back(pl.i[p]), s.j.push_back(pl.j[p]);
-    s.fx.push_back(pl.fx[p]), s.fy.push_back(pl.fy[p]), s.fz.push_back(pl.fz[p]);
-  }
-  SampleView v;
-  v.n_slots = ps.size();
-  v.x = ps.x.data(), v.y = ps.y.data(), v.z = ps.z.data();
-  v.vx = ps.vx.data(), v.vy = ps.vy.data(), v.vz = ps.vz.data();
-  v.is_grain = s.is_grain.data();
-  v.n_contacts = s.i.size();
-  v.pair_i = s.i.data(), v.pair_j = s.j.data();
-  v.fx = s.fx.data(), v.fy = s.fy.data(), v.fz = s.fz.data();
-  s.an->sample(s.sim->time(), v);
-}
+void sample_once(JetState& s) { s.an->sample(s.sim->time(), sample_view(*s.sim, s.buffers)); }
 
 void set_threads(benchmark::State& state) { omp_set_num_threads(int(state.range(0))); }
 

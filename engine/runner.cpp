@@ -27,6 +27,7 @@
 #include "engine/errors.hpp"
 #include "engine/io_hdf5.hpp"
 #include "engine/rheology.hpp"
+#include "engine/sampling.hpp"
 
 namespace granjet {
 namespace fs = std::filesystem;
@@ -111,34 +112,6 @@ AnalysisSetup analysis_setup(const Config& cfg, const Derived& d) {
   a.e_eff = d.contact.e_eff;
   a.binning = cfg.analysis.contact_binning;
   return a;
-}
-
-/// The touching grain-grain and grain-wall pairs with their forces, as the analyser reads them.
-struct ContactBuffer {
-  std::vector<std::uint32_t> i, j;
-  std::vector<double> fx, fy, fz;
-  std::vector<std::uint8_t> is_grain;
-};
-
-SampleView sample_view(const Simulation& sim, ContactBuffer& cb) {
-  const auto& ps = sim.particles();
-  const auto& pl = sim.pairs();
-  cb.is_grain.resize(ps.size());
-  for (std::size_t s = 0; s < ps.size(); ++s) cb.is_grain[s] = (s >= ps.n_wall && ps.alive[s]) ? 1 : 0;
-  cb.i.clear(), cb.j.clear(), cb.fx.clear(), cb.fy.clear(), cb.fz.clear();
-  for (std::uint32_t p : pl.touching) {
-    cb.i.push_back(pl.i[p]), cb.j.push_back(pl.j[p]);
-    cb.fx.push_back(pl.fx[p]), cb.fy.push_back(pl.fy[p]), cb.fz.push_back(pl.fz[p]);
-  }
-  SampleView v;
-  v.n_slots = ps.size();
-  v.x = ps.x.data(), v.y = ps.y.data(), v.z = ps.z.data();
-  v.vx = ps.vx.data(), v.vy = ps.vy.data(), v.vz = ps.vz.data();
-  v.is_grain = cb.is_grain.data();
-  v.n_contacts = cb.i.size();
-  v.pair_i = cb.i.data(), v.pair_j = cb.j.data();
-  v.fx = cb.fx.data(), v.fy = cb.fy.data(), v.fz = cb.fz.data();
-  return v;
 }
 
 std::string temp_name(const std::string& path) { return path + ".tmp-" + std::to_string(::getpid()); }
@@ -713,7 +686,7 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
         << "no /profiles will be written\n";
 
   const double dt = der.contact.dt;
-  ContactBuffer cb;
+  SampleBuffers cb;
   const double xi_limit = blowup_overlap_limit(cfg);
   sim.set_observer([&](const Simulation& s) {
     check_blowup(s, xi_limit);  // throws RunFailure: the run is written with status failed

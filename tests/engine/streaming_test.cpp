@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "engine/analyser.hpp"
+#include "engine/sampling.hpp"
 #include "engine/config.hpp"
 #include "engine/derived.hpp"
 #include "engine/io_hdf5.hpp"
@@ -48,35 +49,6 @@ struct Dump {
   };
   std::vector<Contact> contacts;
 };
-
-/// The buffers a SampleView points into, filled as engine/runner.cpp's
-/// sample_view() does: live grains flagged, the touching pairs in pair order.
-struct ViewBuffers {
-  std::vector<std::uint32_t> i, j;
-  std::vector<double> fx, fy, fz;
-  std::vector<std::uint8_t> is_grain;
-};
-
-SampleView runner_sample_view(const Simulation& sim, ViewBuffers& b) {
-  const auto& ps = sim.particles();
-  const auto& pl = sim.pairs();
-  b.is_grain.resize(ps.size());
-  for (std::size_t s = 0; s < ps.size(); ++s) b.is_grain[s] = (s >= ps.n_wall && ps.alive[s]) ? 1 : 0;
-  b.i.clear(), b.j.clear(), b.fx.clear(), b.fy.clear(), b.fz.clear();
-  for (std::uint32_t p : pl.touching) {
-    b.i.push_back(pl.i[p]), b.j.push_back(pl.j[p]);
-    b.fx.push_back(pl.fx[p]), b.fy.push_back(pl.fy[p]), b.fz.push_back(pl.fz[p]);
-  }
-  SampleView v;
-  v.n_slots = ps.size();
-  v.x = ps.x.data(), v.y = ps.y.data(), v.z = ps.z.data();
-  v.vx = ps.vx.data(), v.vy = ps.vy.data(), v.vz = ps.vz.data();
-  v.is_grain = b.is_grain.data();
-  v.n_contacts = b.i.size();
-  v.pair_i = b.i.data(), v.pair_j = b.j.data();
-  v.fx = b.fx.data(), v.fy = b.fy.data(), v.fz = b.fz.data();
-  return v;
-}
 
 Dump take_dump(const Simulation& sim) {
   const auto& ps = sim.particles();
@@ -289,10 +261,10 @@ TEST(Streaming, SumsInsideTheStepEqualAnOfflineRecomputationOfDumpedSamples) {
   ASSERT_EQ(der.sample_stride, std::llround(0.5 / der.contact.dt));
 
   std::vector<Dump> dumps;
-  ViewBuffers buf;
+  SampleBuffers buf;
   sim.set_observer([&](const Simulation& s) {
     if (s.global_step() % der.sample_stride != 0 || an.block_of(s.time()) < 0) return;
-    an.sample(s.time(), runner_sample_view(s, buf));
+    an.sample(s.time(), sample_view(s, buf));
     dumps.push_back(take_dump(s));
   });
   while (!sim.done()) sim.step();

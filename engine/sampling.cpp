@@ -1,0 +1,27 @@
+// The analyser's view of a Simulation (see sampling.hpp).
+#include "engine/sampling.hpp"
+
+namespace granjet {
+
+SampleView sample_view(const Simulation& sim, SampleBuffers& b) {
+  const auto& ps = sim.particles();
+  const auto& pl = sim.pairs();
+  b.is_grain.resize(ps.size());
+  for (std::size_t s = 0; s < ps.size(); ++s) b.is_grain[s] = (s >= ps.n_wall && ps.alive[s]) ? 1 : 0;
+  b.i.clear(), b.j.clear(), b.fx.clear(), b.fy.clear(), b.fz.clear();
+  for (std::uint32_t p : pl.touching) {
+    b.i.push_back(pl.i[p]), b.j.push_back(pl.j[p]);
+    b.fx.push_back(pl.fx[p]), b.fy.push_back(pl.fy[p]), b.fz.push_back(pl.fz[p]);
+  }
+  SampleView v;
+  v.n_slots = ps.size();
+  v.x = ps.x.data(), v.y = ps.y.data(), v.z = ps.z.data();
+  v.vx = ps.vx.data(), v.vy = ps.vy.data(), v.vz = ps.vz.data();
+  v.is_grain = b.is_grain.data();
+  v.n_contacts = b.i.size();
+  v.pair_i = b.i.data(), v.pair_j = b.j.data();
+  v.fx = b.fx.data(), v.fy = b.fy.data(), v.fz = b.fz.data();
+  return v;
+}
+
+}  // namespace granjet
