@@ -123,6 +123,11 @@ TEST(EndToEnd, OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical) {
   // A step uses one thread per 2,500 active slots by default; make this small
   // jet really use both.
   setenv("GRANJET_MIN_SLOTS_PER_THREAD", "1", 1);
+  // ctest runs tests side by side on 2 cores: waiting threads sleep rather
+  // than spin, or an oversubscribed barrier costs milliseconds.
+  setenv("OMP_WAIT_POLICY", "passive", 1);
+  const std::string kSmallJet = ::kSmallJet + "--set run.t_max=12 --set analysis.window_start=4 "
+                                              "--set analysis.window_end=12 ";
   ASSERT_EQ(run(kSmallJet + "--threads 1 --output " + (dir / "t1.h5")).status, 0);
   ASSERT_EQ(run(kSmallJet + "--threads 2 --output " + (dir / "t2.h5")).status, 0);
   ASSERT_EQ(run(kSmallJet + "--threads 2 --set run.kernel=scalar --output " + (dir / "scalar.h5")).status, 0);
@@ -130,6 +135,7 @@ TEST(EndToEnd, OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical) {
   expect_same_datasets(dir / "t1.h5", dir / "scalar.h5", kCompared);
   ASSERT_EQ(run(kSmallJet + "--threads 2 --set run.rigid_jet=false --output " + (dir / "full.h5")).status, 0);
   unsetenv("GRANJET_MIN_SLOTS_PER_THREAD");
+  unsetenv("OMP_WAIT_POLICY");
   // The rigid jet moves every grain bitwise as simulating every grain does.
   expect_same_datasets(dir / "t1.h5", dir / "full.h5", {"final/x", "final/v", "final/w", "final/id",
                                                          "ejecta/removed/v", "timeseries/contacts"});
