@@ -44,7 +44,14 @@ if [ "$mode" = asan ]; then
   export ASAN_OPTIONS="log_path=$logs/asan:detect_leaks=1:detect_stack_use_after_return=1:check_initialization_order=1:strict_init_order=1"
   export LSAN_OPTIONS="suppressions=$here/scripts/lsan.supp:print_suppressions=0"
   export UBSAN_OPTIONS="log_path=$logs/ubsan:print_stacktrace=1:halt_on_error=1"
-  (cd "$build" && ctest --output-on-failure -j 2 --timeout 1800) || status=$?
+  mpi_test='Ensemble.JobsMpirunAndArrayTasksGiveBitwiseIdenticalCombinedTables'
+  (cd "$build" && ctest --output-on-failure -j 2 --timeout 1800 -E "$mpi_test") || status=$?
+  # Open MPI's plugins leak at exit and are unloaded before LeakSanitizer
+  # looks: keep them loaded and record whole stacks (slow, so for the one
+  # mpirun test only) so that lsan.supp can name them.
+  (cd "$build" && ASAN_OPTIONS="$ASAN_OPTIONS:fast_unwind_on_malloc=0" \
+     OMPI_MCA_mca_base_component_disable_dlclose=1 PMIX_MCA_mca_base_component_disable_dlclose=1 \
+     ctest --output-on-failure --timeout 1800 -R "$mpi_test") || status=$?
 else
   archer=$(ls /usr/lib/llvm-14/lib/libarcher.so)
   export OMP_TOOL_LIBRARIES=$archer
