@@ -688,33 +688,47 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
   const double dt = der.contact.dt;
   SampleBuffers cb;
   const double xi_limit = blowup_overlap_limit(cfg);
-  sim.set_observer([&](const Simulation& s) {
-    check_blowup(s, xi_limit);  // throws RunFailure: the run is written with status failed
-    const std::int64_t gs = s.global_step();
-    const double fz = s.target_force_z();
-    if (der.timeseries_stride > 0 && gs % der.timeseries_stride == 0) {
-      const auto& rm = s.removals();
-      for (; acc.removals_seen < rm.size(); ++acc.removals_seen) acc.removed_pz += rm[acc.removals_seen].v[2];
-      acc.ts.t.push_back(s.time());
-      acc.ts.grains.push_back(s.grains_in_run());
-      acc.ts.kinetic_energy.push_back(s.kinetic_energy());
-      acc.ts.contacts.push_back(s.contacts());
-      acc.ts.target_force_z.push_back(fz);
-      acc.ts.target_impulse_z.push_back(acc.impulse_z);  // over the steps before this one
-      acc.ts.grain_momentum_z.push_back(s.grain_momentum_z() + acc.removed_pz);
-      if (!std::isfinite(acc.ts.kinetic_energy.back()))
-        throw RunFailure("non-finite kinetic energy at t = " + std::to_string(s.time()));
-    }
+  // The observer runs only at the steps that record something (and at any
+  // step the engine's blow-up pre-check flags); the per-step sums are taken
+  // after each step in the loop below, from the step's pair forces.
+  auto records = [&](std::int64_t gs) {
+    return (der.timeseries_stride > 0 && gs % der.timeseries_stride == 0) ||
+           (der.snapshot_stride > 0 && gs % der.snapshot_stride == 0) ||
+           (gs % der.sample_stride == 0 && an.block_of(sim.time()) >= 0);
+  };
+  sim.set_observer(
+      [&](const Simulation& s) {
+        check_blowup(s, xi_limit);  // throws RunFailure: the run is written with status failed
+        const std::int64_t gs = s.global_step();
+        if (der.timeseries_stride > 0 && gs % der.timeseries_stride == 0) {
+          const auto& rm = s.removals();
+          for (; acc.removals_seen < rm.size(); ++acc.removals_seen) acc.removed_pz += rm[acc.removals_seen].v[2];
+          acc.ts.t.push_back(s.time());
+          acc.ts.grains.push_back(s.grains_in_run());
+          acc.ts.kinetic_energy.push_back(s.kinetic_energy());
+          acc.ts.contacts.push_back(s.contacts());
+          acc.ts.target_force_z.push_back(s.target_force_z());
+          acc.ts.target_impulse_z.push_back(acc.impulse_z);  // over the steps before this one
+          acc.ts.grain_momentum_z.push_back(s.grain_momentum_z() + acc.removed_pz);
+          if (!std::isfinite(acc.ts.kinetic_energy.back()))
+            throw RunFailure("non-finite kinetic energy at t = " + std::to_string(s.time()));
+        }
+        if (der.snapshot_stride > 0 && gs % der.snapshot_stride == 0) acc.snapshots.push_back(take_snapshot(s));
+        if (gs % der.sample_stride == 0 && an.block_of(s.time()) >= 0) an.sample(s.time(), sample_view(s, cb));
+      },
+      records);
+  // Per step, after it: the pair buffers still hold the step's forces, and
+  // the grain count and first-step flag are taken before it.
+  auto after_step = [&](bool first, std::int64_t grains_before) {
+    const double fz = sim.target_force_z();
     // The same AB2 weights as the grains' velocity update, so the impulse
     // matches their momentum change to round-off.
-    acc.impulse_z += s.first_step_pending() ? dt * fz : dt * (1.5 * fz - 0.5 * acc.last_fz);
+    acc.impulse_z += first ? dt * fz : dt * (1.5 * fz - 0.5 * acc.last_fz);
     acc.last_fz = fz;
     acc.sum_fz += fz;
     ++acc.fz_steps;
-    acc.particle_steps += double(s.grains_in_run()) + double(s.particles().n_wall);
-    if (der.snapshot_stride > 0 && gs % der.snapshot_stride == 0) acc.snapshots.push_back(take_snapshot(s));
-    if (gs % der.sample_stride == 0 && an.block_of(s.time()) >= 0) an.sample(s.time(), sample_view(s, cb));
-  });
+    acc.particle_steps += double(grains_before) + double(sim.particles().n_wall);
+  };
 
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
@@ -751,7 +765,10 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
 
   try {
     while (!sim.done()) {
+      const bool first = sim.first_step_pending();
+      const std::int64_t grains_before = sim.grains_in_run();
       sim.step();
+      after_step(first, grains_before);
       if (der.checkpoint_stride > 0 && sim.global_step() % der.checkpoint_stride == 0 && !sim.done())
         write_checkpoint(ckpt, sim, acc, an, "running");
       if (stop_at >= 0 && sim.step_index() == stop_at) g_signal = SIGINT;

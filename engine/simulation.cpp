@@ -10,6 +10,7 @@
 #include <exception>
 #include <utility>
 
+#include "engine/blowup.hpp"
 #include "engine/errors.hpp"
 #include "engine/jet.hpp"
 #include "kernels/ab2.hpp"
@@ -79,6 +80,12 @@ Simulation::Simulation(const Config& cfg, const Derived& derived, const InitialG
   bp_.k_p = cfg.target.k_p;
   bp_.eta_p = cfg.target.eta_p;
   bp_.d = kDiameter;
+  {
+    // check_blowup's thresholds, in its own form (squares, r < d - limit).
+    const double r_min = kDiameter - blowup_overlap_limit(cfg);
+    blowup_r2_min_ = r_min > 0 ? r_min * r_min : -1.0;
+    blowup_v2_max_ = kBlowupSpeed * kBlowupSpeed;
+  }
 
   target_ = build_target(cfg.target.diameter);
   const std::size_t n_wall = target_.r0.size();
@@ -302,15 +309,17 @@ void Simulation::run_step() {
     sc.bits.resize(words);
     sc.leaving = 0;
     sc.moved = false;
+    sc.suspect = false;
   }
   for (auto& sc : scratch_) sc.touching.clear();
   std::exception_ptr failure;
-  const bool observe = bool(observer_);
+  const bool planned = observer_ && (!observe_when_ || observe_when_(global_step()));
   // The rigid block's drift since the rebuild after this step (its z are
   // advanced after the AB2 pass, by this increment).
   const std::size_t na0 = ps_.n_active();
   const double dz_rigid =
       ps_.n_rigid > 0 ? (ps_.z[na0] + kernels::ab2_drift_delta(-1.0, derived_.contact.dt)) - ps_.z_ref[na0] : 0.0;
+  bool observed = false;
 #pragma omp parallel num_threads(T)
   {
     const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
@@ -319,13 +328,20 @@ void Simulation::run_step() {
     const std::size_t np = pl_.size(), nbond = bond_i_.size(), na = ps_.n_active(), nr = ps_.n_rigid;
     contact_pass<B>(sc, np * t / nt, np * (t + 1) / nt);
     bond_pass<B>(nbond * t / nt, nbond * (t + 1) / nt);
+    wall_precheck(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
 #pragma omp barrier
+    bool suspect = false;
+    for (std::size_t k = 0; k < nt; ++k) suspect = suspect || scratch_[k].suspect;
+    const bool observe = bool(observer_) && (planned || suspect);
     const std::size_t sb = na * t / nt, se = na * (t + 1) / nt;
-    gather(sb, se, nt);
+    if (first_step_) first_step_history(na + nr * t / nt, na + nr * (t + 1) / nt);
     if (observe) {
+      gather(sb, se, nt);
 #pragma omp barrier
 #pragma omp master
       {
+        observed = true;
+        suspect_ = suspect;
         std::size_t total = 0;
         for (std::size_t k = 0; k < nt; ++k) total += scratch_[k].touching.size();
         pl_.touching.resize(total);
@@ -341,13 +357,23 @@ void Simulation::run_step() {
         }
       }
 #pragma omp barrier
+      if (!failure) integrate<B>(sc, sb, se, dz_rigid);
+    } else {
+      // Gather and AB2 chunk by chunk: the forces are still in L1 when AB2
+      // reads them.
+      constexpr std::size_t kChunk = 256;
+      for (std::size_t cb = sb; cb < se; cb += kChunk) {
+        const std::size_t ce = std::min(se, cb + kChunk);
+        gather(cb, ce, nt);
+        integrate<B>(sc, cb, ce, dz_rigid);
+      }
     }
-    if (!failure) integrate<B>(sc, sb, se, dz_rigid);
     if (!failure && nr > 0)
       kernels::ab2_drift<B>(ps_.z.data(), -1.0, derived_.contact.dt, na + nr * t / nt, na + nr * (t + 1) / nt);
   }
   if (failure) std::rethrow_exception(failure);
-  if (!observe) {
+  if (!observed) {
+    suspect_ = false;
     std::size_t total = 0;
     for (std::size_t k = 0; k < threads_in_step_; ++k) total += scratch_[k].touching.size();
     pl_.touching.resize(total);
@@ -358,6 +384,18 @@ void Simulation::run_step() {
       o += tl.size();
     }
   }
+}
+
+// The blow-up pre-check of the wall particles (check_blowup's wall test).
+void Simulation::wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const {
+  bool bad = false;
+  for (std::size_t w = begin; w < end; ++w) {
+    const double v2 = ps_.vx[w] * ps_.vx[w] + ps_.vy[w] * ps_.vy[w] + ps_.vz[w] * ps_.vz[w];
+    bad = bad || !(std::isfinite(ps_.x[w]) && std::isfinite(ps_.y[w]) && std::isfinite(ps_.z[w]) &&
+                   std::isfinite(ps_.wx[w]) && std::isfinite(ps_.wy[w]) && std::isfinite(ps_.wz[w]) &&
+                   v2 <= blowup_v2_max_);
+  }
+  sc.suspect = sc.suspect || bad;
 }
 
 // Which candidates of [begin, end) touch (erasing the history of those that
@@ -374,6 +412,8 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   const std::uint8_t* live = pl_.live.data();
   std::uint8_t* touch = pl_.touch.data();
   const double d2 = kDiameter * kDiameter;
+  const double r2_min = blowup_r2_min_, v2_max = blowup_v2_max_;
+  bool suspect = false, finite = true;
   auto& tl = sc.touching;
   tl.clear();
   for (std::size_t p = begin; p < end; ++p) {
@@ -382,7 +422,14 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
     const bool now = live[p] && dx * dx + dy * dy + dz * dz < d2;
     if (!now && touch[p]) pl_.dtx[p] = pl_.dty[p] = pl_.dtz[p] = 0.0;  // erased at r >= d
     touch[p] = now;
-    if (now) tl.push_back(std::uint32_t(p));
+    if (now) {
+      tl.push_back(std::uint32_t(p));
+      // check_blowup's pair tests on r and the speeds (a NaN fails them).
+      const double r2 = dx * dx + dy * dy + dz * dz;
+      const double vi2 = vx[i] * vx[i] + vy[i] * vy[i] + vz[i] * vz[i];
+      const double vj2 = vx[j] * vx[j] + vy[j] * vy[j] + vz[j] * vz[j];
+      suspect = suspect || !(r2 >= r2_min && vi2 <= v2_max && vj2 <= v2_max);
+    }
   }
   const std::size_t nc = tl.size();
   const std::uint32_t* tp = tl.data();
@@ -411,6 +458,8 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
         pl_.fx[p] = out[0][l], pl_.fy[p] = out[1][l], pl_.fz[p] = out[2][l];
         pl_.tx[p] = out[3][l], pl_.ty[p] = out[4][l], pl_.tz[p] = out[5][l];
         if (cp_.mu != 0.0) pl_.dtx[p] = out[6][l], pl_.dty[p] = out[7][l], pl_.dtz[p] = out[8][l];
+        // Non-finite if any of the six is (or, harmlessly, if the sum overflows).
+        finite = finite && std::isfinite(out[0][l] + out[1][l] + out[2][l] + out[3][l] + out[4][l] + out[5][l]);
       }
     }
   }
@@ -424,7 +473,9 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
     pl_.fx[p] = f.f.x, pl_.fy[p] = f.f.y, pl_.fz[p] = f.f.z;
     pl_.tx[p] = f.torque.x, pl_.ty[p] = f.torque.y, pl_.tz[p] = f.torque.z;
     if (cp_.mu != 0.0) pl_.dtx[p] = h.x, pl_.dty[p] = h.y, pl_.dtz[p] = h.z;
+    finite = finite && std::isfinite(f.f.x + f.f.y + f.f.z + f.torque.x + f.torque.y + f.torque.z);
   }
+  sc.suspect = suspect || !finite;
   std::uint64_t* bits = sc.bits.data();
   std::fill(sc.bits.begin(), sc.bits.end(), 0);
   const std::uint32_t *ei = pl_.inc_of_i.data(), *ej = pl_.inc_of_j.data();
@@ -529,19 +580,7 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
 template <class B>
 void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid) {
   const double dt = derived_.contact.dt;
-  const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
-  if (first_step_) {
-    // Forward Euler on the first step: the n-1 values equal the n values
-    // (over the rigid tail too, whose forces are zero).
-    const std::size_t na = ps_.n_active(), nr = ps_.n_rigid;
-    for (const auto& [b, e] : {std::pair{begin, end}, std::pair{na + nr * t / nt, na + nr * (t + 1) / nt}})
-      for (std::size_t s = b; s < e; ++s) {
-        ps_.vx_prev[s] = ps_.vx[s], ps_.vy_prev[s] = ps_.vy[s], ps_.vz_prev[s] = ps_.vz[s];
-        ps_.ax_prev[s] = ps_.fx[s] / kMass, ps_.ay_prev[s] = ps_.fy[s] / kMass, ps_.az_prev[s] = ps_.fz[s] / kMass;
-        ps_.alx_prev[s] = ps_.tx[s] / kInertia, ps_.aly_prev[s] = ps_.ty[s] / kInertia,
-        ps_.alz_prev[s] = ps_.tz[s] / kInertia;
-      }
-  }
+  if (first_step_) first_step_history(begin, end);
   // Locked walls keep zero spin: their rotation is simply not integrated.
   const std::size_t w_begin = cfg_.target.rotation == Rotation::Locked ? ps_.n_wall : 0;
   const double inv_m = 1.0 / kMass, inv_i = 1.0 / kInertia;
@@ -580,8 +619,19 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
       moved = moved || (slack[s] >= 0.0 ? dx * dx + dy * dy + dzr * dzr > slack[s] * slack[s] : !lattice_state(s));
     }
   }
-  sc.leaving = leaving;
-  sc.moved = moved;
+  sc.leaving += leaving;
+  sc.moved = sc.moved || moved;
+}
+
+// Forward Euler on the first step: the n-1 values equal the n values (also
+// over the rigid tail, whose forces are zero).
+void Simulation::first_step_history(std::size_t begin, std::size_t end) {
+  for (std::size_t s = begin; s < end; ++s) {
+    ps_.vx_prev[s] = ps_.vx[s], ps_.vy_prev[s] = ps_.vy[s], ps_.vz_prev[s] = ps_.vz[s];
+    ps_.ax_prev[s] = ps_.fx[s] / kMass, ps_.ay_prev[s] = ps_.fy[s] / kMass, ps_.az_prev[s] = ps_.fz[s] / kMass;
+    ps_.alx_prev[s] = ps_.tx[s] / kInertia, ps_.aly_prev[s] = ps_.ty[s] / kInertia,
+    ps_.alz_prev[s] = ps_.tz[s] / kInertia;
+  }
 }
 
 // SPEC §7: out of the cylinder r < R_out or below z_min, recorded at t(n+1).

@@ -44,9 +44,23 @@ class Simulation {
   Simulation(const Config& cfg, const Derived& derived, const InitialGrains* initial = nullptr);
 
   /// Called after the forces and before the AB2 update (step 5 of DESIGN.md),
-  /// when x, v and the pair forces are all at the same time level.
+  /// when x, v and the pair forces are all at the same time level: at every
+  /// step, or only at the global steps `when` accepts and at every step where
+  /// the blow-up pre-check suspects a fault (blowup_suspect()). A step without
+  /// an observer call fuses the gather into the AB2 pass and needs no
+  /// barrier or serial section for it (the results are bitwise the same).
   using Observer = std::function<void(const Simulation&)>;
-  void set_observer(Observer obs) { observer_ = std::move(obs); }
+  using StepFilter = std::function<bool(std::int64_t global_step)>;
+  void set_observer(Observer obs, StepFilter when = {}) {
+    observer_ = std::move(obs);
+    observe_when_ = std::move(when);
+  }
+  /// True inside the observer when this step's contact pass saw a touching
+  /// pair or wall particle that check_blowup (engine/blowup.hpp) could
+  /// reject: a non-finite force or torque, an overlap above the limit, a
+  /// speed above it (or NaN). A superset of its failures, evaluated with the
+  /// same expressions, so skipping the check when this is false loses nothing.
+  bool blowup_suspect() const { return suspect_; }
 
   void step();
 
@@ -103,6 +117,7 @@ class Simulation {
     std::vector<std::uint64_t> bits;       // its touching incidences (bit e of inc)
     std::int64_t leaving = 0;              // grains that left the domain this step
     bool moved = false;                    // a rebuild is due
+    bool suspect = false;                  // the blow-up pre-check fired in this thread's ranges
   };
   void rebuild();
   void release_rigid();
@@ -114,6 +129,8 @@ class Simulation {
   template <class T> void bond_pass(std::size_t begin, std::size_t end);
   void gather(std::size_t begin, std::size_t end, std::size_t nt);
   template <class B> void integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid);
+  void first_step_history(std::size_t begin, std::size_t end);
+  void wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const;
   void remove_grains();
 
   Config cfg_;
@@ -132,6 +149,9 @@ class Simulation {
   std::vector<std::uint32_t> bond_i_, bond_j_;
   std::vector<std::uint32_t> wall_bond_start_, wall_bond_;  // per wall: bond << 1 | (wall is second)
   Observer observer_;
+  StepFilter observe_when_;
+  double blowup_r2_min_ = -1.0, blowup_v2_max_ = 0.0;  // check_blowup's limits, squared
+  bool suspect_ = false;
   std::int64_t step_ = 0, step0_ = 0;
   std::int64_t grains_alive_ = 0, grains_total_ = 0;
   std::size_t threads_in_step_ = 1;

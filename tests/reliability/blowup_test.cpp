@@ -35,20 +35,33 @@ InitialGrains head_on(double gap, double v_rel) {
 }
 
 // Runs to the end with the check in the observer; the failure's text, or "".
-std::string run_checked(const Config& cfg, const InitialGrains& g,
-                        const std::function<void(Simulation&)>& tamper = {}) {
+// every_step = false: the observer is asked for at no step, so it runs only
+// where the engine's pre-check suspects a fault (what the runner relies on).
+std::string run_checked_mode(const Config& cfg, const InitialGrains& g, const std::function<void(Simulation&)>& tamper,
+                             bool every_step) {
   omp_set_num_threads(1);
   const Derived der = derive(cfg, 0.0);
   Simulation sim(cfg, der, &g);
   if (tamper) tamper(sim);
   const double limit = blowup_overlap_limit(cfg);
-  sim.set_observer([&](const Simulation& s) { check_blowup(s, limit); });
+  if (every_step)
+    sim.set_observer([&](const Simulation& s) { check_blowup(s, limit); });
+  else
+    sim.set_observer([&](const Simulation& s) { check_blowup(s, limit); }, [](std::int64_t) { return false; });
   try {
     while (!sim.done()) sim.step();
   } catch (const RunFailure& e) {
     return e.what();
   }
   return "";
+}
+
+// Both modes must fail at the same step with the same diagnostic.
+std::string run_checked(const Config& cfg, const InitialGrains& g,
+                        const std::function<void(Simulation&)>& tamper = {}) {
+  const std::string every = run_checked_mode(cfg, g, tamper, true);
+  EXPECT_EQ(run_checked_mode(cfg, g, tamper, false), every) << "the pre-check missed what the full check finds";
+  return every;
 }
 
 TEST(BlowupLimit, IsTheLargerOfPointThreeDAndTenU0Overlap) {
