@@ -6,6 +6,8 @@
 #include <cmath>
 #include <limits>
 
+#include <omp.h>
+
 #include "engine/errors.hpp"
 #include "kernels/morton.hpp"
 
@@ -44,7 +46,7 @@ bool Neighbours::needs_rebuild(const ParticleStore& ps) const {
   return moved != 0;
 }
 
-void Neighbours::rebuild(ParticleStore& ps, PairList& pl) {
+void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
   // Keep the surviving contacts' history, keyed by ids: slots change below.
   hist_keys_.assign(table_size_for(pl.touching.size() + 1), kEmpty);
   hist_vals_.resize(3 * hist_keys_.size());
@@ -62,9 +64,11 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl) {
   }
 
   sort_and_bin(ps);
-  build_pairs(ps, pl);
+  build_pairs(ps, pl, threads);
 
-  for (std::size_t p = 0; p < pl.size(); ++p) {
+  const std::int64_t np = std::int64_t(pl.size());
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  for (std::int64_t p = 0; p < np; ++p) {
     const std::uint64_t key = std::uint64_t(ps.id[pl.i[p]]) << 32 | ps.id[pl.j[p]];
     std::size_t h = mix(key) & hmask;
     double hx = 0, hy = 0, hz = 0;
@@ -160,6 +164,22 @@ void Neighbours::sort_and_bin(ParticleStore& ps) {
   cell_start_.push_back(std::uint32_t(items_.size()));
   n_cells_ = std::int64_t(cell_key_.size());
 
+  // Dense lookup when the grid has at most kDenseCells positions (a few MB),
+  // else the hash of occupied cells.
+  constexpr std::uint64_t kDenseCells = std::uint64_t(1) << 21;
+  for (const std::uint32_t u : dense_used_) dense_[u] = std::numeric_limits<std::uint32_t>::max();
+  dense_used_.clear();
+  const std::uint64_t positions = std::uint64_t(dims_[0]) * dims_[1] * dims_[2];
+  use_dense_ = positions <= kDenseCells;
+  if (use_dense_) {
+    if (dense_.size() < positions) dense_.resize(positions, std::numeric_limits<std::uint32_t>::max());
+    for (std::size_t c = 0; c < cell_key_.size(); ++c) {
+      const std::uint32_t u = (cell_cz_[c] * dims_[1] + cell_cy_[c]) * dims_[0] + cell_cx_[c];
+      dense_[u] = std::uint32_t(c);
+      dense_used_.push_back(u);
+    }
+    return;
+  }
   hash_keys_.assign(table_size_for(cell_key_.size()), kEmpty);
   hash_vals_.resize(hash_keys_.size());
   const std::size_t mask = hash_keys_.size() - 1;
@@ -181,46 +201,80 @@ std::uint32_t Neighbours::find_cell(std::uint64_t key) const {
   return std::numeric_limits<std::uint32_t>::max();
 }
 
-void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl) {
+void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads) {
   const double rc = d_ + skin_, rc2 = rc * rc;
   const double *x = ps.x.data(), *y = ps.y.data(), *z = ps.z.data();
   const std::uint32_t n_wall = std::uint32_t(ps.n_wall);
-  pl.i.clear();
-  pl.j.clear();
-  auto consider = [&](std::uint32_t a, std::uint32_t b) {
-    if (a < n_wall && b < n_wall) return;  // wall-wall: bonds only (SPEC §5)
-    const double dx = x[a] - x[b], dy = y[a] - y[b], dz = z[a] - z[b];
-    if (dx * dx + dy * dy + dz * dz >= rc2) return;
-    if (ps.id[a] < ps.id[b]) {
-      pl.i.push_back(a);
-      pl.j.push_back(b);
-    } else {
-      pl.i.push_back(b);
-      pl.j.push_back(a);
-    }
-  };
   // Half shell: the 13 forward neighbours of each cell plus the cell itself.
   static constexpr int kForward[13][3] = {{1, 0, 0},  {-1, 1, 0}, {0, 1, 0},  {1, 1, 0},  {-1, -1, 1},
                                           {0, -1, 1}, {1, -1, 1}, {-1, 0, 1}, {0, 0, 1},  {1, 0, 1},
                                           {-1, 1, 1}, {0, 1, 1},  {1, 1, 1}};
   const std::size_t nc = cell_key_.size();
-  for (std::size_t c = 0; c < nc; ++c) {
-    const std::uint32_t b0 = cell_start_[c], b1 = cell_start_[c + 1];
-    for (std::uint32_t u = b0; u < b1; ++u)
-      for (std::uint32_t v = u + 1; v < b1; ++v) consider(cell_slots_[u], cell_slots_[v]);
-    for (const auto& o : kForward) {
-      const std::int64_t cx = std::int64_t(cell_cx_[c]) + o[0], cy = std::int64_t(cell_cy_[c]) + o[1],
-                         cz = std::int64_t(cell_cz_[c]) + o[2];
-      if (cx < 0 || cy < 0 || cz < 0) continue;
-      const std::uint32_t other = find_cell(kernels::morton3(std::uint32_t(cx), std::uint32_t(cy), std::uint32_t(cz)));
-      if (other == std::numeric_limits<std::uint32_t>::max()) continue;
-      const std::uint32_t e0 = cell_start_[other], e1 = cell_start_[other + 1];
+  if (thread_pairs_.size() < std::size_t(threads)) thread_pairs_.resize(std::size_t(threads));
+  // Cells split into ranges of about equal particle counts; each thread's
+  // pairs in cell order, concatenated in range order: the serial order.
+  int used = 1;
+#pragma omp parallel num_threads(threads) if (threads > 1)
+  {
+    const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
+    if (t == 0) used = int(nt);
+    const std::uint32_t items = cell_start_[nc];
+    auto first_cell = [&](std::size_t k) {
+      const std::uint32_t target = std::uint32_t(std::uint64_t(items) * k / nt);
+      return std::size_t(std::lower_bound(cell_start_.begin(), cell_start_.begin() + std::ptrdiff_t(nc), target) -
+                         cell_start_.begin());
+    };
+    const std::size_t c_begin = t == 0 ? 0 : first_cell(t), c_end = t + 1 == nt ? nc : first_cell(t + 1);
+    auto& out_i = thread_pairs_[t].i;
+    auto& out_j = thread_pairs_[t].j;
+    out_i.clear();
+    out_j.clear();
+    auto consider = [&](std::uint32_t a, std::uint32_t b) {
+      if (a < n_wall && b < n_wall) return;  // wall-wall: bonds only (SPEC §5)
+      const double dx = x[a] - x[b], dy = y[a] - y[b], dz = z[a] - z[b];
+      if (dx * dx + dy * dy + dz * dz >= rc2) return;
+      if (ps.id[a] < ps.id[b]) {
+        out_i.push_back(a);
+        out_j.push_back(b);
+      } else {
+        out_i.push_back(b);
+        out_j.push_back(a);
+      }
+    };
+    for (std::size_t c = c_begin; c < c_end; ++c) {
+      const std::uint32_t b0 = cell_start_[c], b1 = cell_start_[c + 1];
       for (std::uint32_t u = b0; u < b1; ++u)
-        for (std::uint32_t v = e0; v < e1; ++v) consider(cell_slots_[u], cell_slots_[v]);
+        for (std::uint32_t v = u + 1; v < b1; ++v) consider(cell_slots_[u], cell_slots_[v]);
+      for (const auto& o : kForward) {
+        const std::int64_t cx = std::int64_t(cell_cx_[c]) + o[0], cy = std::int64_t(cell_cy_[c]) + o[1],
+                           cz = std::int64_t(cell_cz_[c]) + o[2];
+        if (cx < 0 || cy < 0 || cz < 0) continue;
+        std::uint32_t other;
+        if (use_dense_) {
+          if (cx >= dims_[0] || cy >= dims_[1] || cz >= dims_[2]) continue;
+          other = dense_[(std::uint64_t(cz) * dims_[1] + std::uint64_t(cy)) * dims_[0] + std::uint64_t(cx)];
+        } else {
+          other = find_cell(kernels::morton3(std::uint32_t(cx), std::uint32_t(cy), std::uint32_t(cz)));
+        }
+        if (other == std::numeric_limits<std::uint32_t>::max()) continue;
+        const std::uint32_t e0 = cell_start_[other], e1 = cell_start_[other + 1];
+        for (std::uint32_t u = b0; u < b1; ++u)
+          for (std::uint32_t v = e0; v < e1; ++v) consider(cell_slots_[u], cell_slots_[v]);
+      }
     }
   }
+  std::size_t np = 0;
+  for (int t = 0; t < used; ++t) np += thread_pairs_[std::size_t(t)].i.size();
+  pl.i.resize(np);
+  pl.j.resize(np);
+  std::size_t o = 0;
+  for (int t = 0; t < used; ++t) {
+    const auto& tp = thread_pairs_[std::size_t(t)];
+    std::copy(tp.i.begin(), tp.i.end(), pl.i.begin() + std::ptrdiff_t(o));
+    std::copy(tp.j.begin(), tp.j.end(), pl.j.begin() + std::ptrdiff_t(o));
+    o += tp.i.size();
+  }
 
-  const std::size_t np = pl.i.size();
   for (auto* v : {&pl.dtx, &pl.dty, &pl.dtz, &pl.fx, &pl.fy, &pl.fz, &pl.tx, &pl.ty, &pl.tz}) v->assign(np, 0.0);
   pl.live.assign(np, 1);
   pl.touch.assign(np, 0);

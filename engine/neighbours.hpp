@@ -40,7 +40,9 @@ class Neighbours {
   /// id), rebuilds the grid over the occupied box and the pair list, carries
   /// history by ids and resets the reference positions. The rigid tail
   /// (ps.n_rigid slots) keeps its place and takes no part in the grid.
-  void rebuild(ParticleStore& ps, PairList& pl);
+  /// `threads` > 1 splits the pair search and the per-pair and per-slot
+  /// loops over that many OpenMP threads; the result does not depend on it.
+  void rebuild(ParticleStore& ps, PairList& pl, int threads = 1);
 
   /// The incidence lists of pl over the slots of ps (also after a restore).
   void build_incidences(const ParticleStore& ps, PairList& pl);
@@ -55,7 +57,7 @@ class Neighbours {
 
  private:
   void sort_and_bin(ParticleStore& ps);
-  void build_pairs(const ParticleStore& ps, PairList& pl);
+  void build_pairs(const ParticleStore& ps, PairList& pl, int threads);
   std::uint32_t find_cell(std::uint64_t key) const;
 
   double d_, skin_;
@@ -73,6 +75,15 @@ class Neighbours {
   std::vector<std::uint32_t> cell_cx_, cell_cy_, cell_cz_;
   std::vector<std::uint64_t> hash_keys_;
   std::vector<std::uint32_t> hash_vals_;
+  // The cell of each grid position when the grid is small enough to hold
+  // densely (most rebuilds: an index instead of a hash probe per lookup);
+  // dense_used_ lists the entries set, to clear them at the next rebuild.
+  std::vector<std::uint32_t> dense_, dense_used_;
+  struct alignas(64) ThreadPairs {
+    std::vector<std::uint32_t> i, j;
+  };
+  std::vector<ThreadPairs> thread_pairs_;
+  bool use_dense_ = false;
   // History carried across a rebuild, keyed by (id_i << 32 | id_j).
   std::vector<std::uint64_t> hist_keys_;
   std::vector<double> hist_vals_;

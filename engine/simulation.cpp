@@ -245,7 +245,7 @@ void Simulation::set_rigid_slack() {
 
 void Simulation::rebuild() {
   if (rigid_jet_ && ps_.n_rigid > 0) release_rigid();
-  nb_.rebuild(ps_, pl_);
+  nb_.rebuild(ps_, pl_, std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_))));
   set_rigid_slack();
   rebuild_pending_ = false;
 }
@@ -303,7 +303,7 @@ void Simulation::run_step() {
   // barriers cost more than the work they split (MACHINE.md). The results do
   // not depend on the thread count.
   const int T = std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_)));
-  if (scratch_.size() != std::size_t(T)) scratch_.resize(std::size_t(T));  // allocates only when T changes
+  if (scratch_.size() < std::size_t(T)) scratch_.resize(std::size_t(T));  // grows once; entries past T idle
   const std::size_t words = (2 * pl_.size() + 63) / 64;
   for (auto& sc : scratch_) {
     sc.bits.resize(words);
@@ -320,20 +320,54 @@ void Simulation::run_step() {
   const double dz_rigid =
       ps_.n_rigid > 0 ? (ps_.z[na0] + kernels::ab2_drift_delta(-1.0, derived_.contact.dt)) - ps_.z_ref[na0] : 0.0;
   bool observed = false;
+  // Work splits (the results do not depend on them): pairs by candidates
+  // plus the previous step's touching pairs, which cost the contact kernel
+  // too; slots by slots plus the wall particles' tethers and bonds.
+  const std::size_t np_all = pl_.size(), na_all = ps_.n_active();
+  split_pairs_.assign(std::size_t(T) + 1, np_all);
+  split_slots_.assign(std::size_t(T) + 1, na_all);
+  split_pairs_[0] = split_slots_[0] = 0;
+  {
+    constexpr std::size_t kTouchCost = 8, kWallCost = 6;
+    const auto& prev = pl_.touching;  // ascending; empty right after a rebuild
+    const std::size_t total_p = np_all + kTouchCost * prev.size();
+    std::size_t k = 0;
+    for (int b = 1; b < T; ++b) {
+      const std::size_t goal = total_p * std::size_t(b) / std::size_t(T);
+      // cost of [0, p) = p + kTouchCost * #(touching < p)
+      while (k < prev.size() && prev[k] + kTouchCost * (k + 1) <= goal) ++k;
+      std::size_t p = goal > kTouchCost * k ? goal - kTouchCost * k : 0;
+      if (k > 0) p = std::max<std::size_t>(p, prev[k - 1] + 1);
+      split_pairs_[std::size_t(b)] = std::min(p, np_all);
+      const std::size_t nw = std::min(ps_.n_wall, na_all);
+      const std::size_t total_s = na_all + kWallCost * nw, goal_s = total_s * std::size_t(b) / std::size_t(T);
+      split_slots_[std::size_t(b)] = goal_s <= (kWallCost + 1) * nw ? goal_s / (kWallCost + 1) : goal_s - kWallCost * nw;
+    }
+    for (int b = 1; b <= T; ++b) {
+      split_pairs_[std::size_t(b)] = std::max(split_pairs_[std::size_t(b)], split_pairs_[std::size_t(b) - 1]);
+      split_slots_[std::size_t(b)] = std::min(na_all, std::max(split_slots_[std::size_t(b)], split_slots_[std::size_t(b) - 1]));
+    }
+  }
 #pragma omp parallel num_threads(T)
   {
     const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
     if (t == 0) threads_in_step_ = nt;
     ThreadScratch& sc = scratch_[t];
     const std::size_t np = pl_.size(), nbond = bond_i_.size(), na = ps_.n_active(), nr = ps_.n_rigid;
-    contact_pass<B>(sc, np * t / nt, np * (t + 1) / nt);
+    // The splits assume T threads; with fewer, the plain even split.
+    const bool planned_split = nt == std::size_t(T);
+    if (planned_split)
+      contact_pass<B>(sc, split_pairs_[t], split_pairs_[t + 1]);
+    else
+      contact_pass<B>(sc, np * t / nt, np * (t + 1) / nt);
     bond_pass<B>(nbond * t / nt, nbond * (t + 1) / nt);
     wall_precheck(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
 #pragma omp barrier
     bool suspect = false;
     for (std::size_t k = 0; k < nt; ++k) suspect = suspect || scratch_[k].suspect;
     const bool observe = bool(observer_) && (planned || suspect);
-    const std::size_t sb = na * t / nt, se = na * (t + 1) / nt;
+    const std::size_t sb = planned_split ? split_slots_[t] : na * t / nt;
+    const std::size_t se = planned_split ? split_slots_[t + 1] : na * (t + 1) / nt;
     if (first_step_) first_step_history(na + nr * t / nt, na + nr * (t + 1) / nt);
     if (observe) {
       gather(sb, se, nt);
@@ -416,20 +450,36 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   bool suspect = false, finite = true;
   auto& tl = sc.touching;
   tl.clear();
-  for (std::size_t p = begin; p < end; ++p) {
-    const std::uint32_t i = pi[p], j = pj[p];
+  // Phase A, W candidates at a time (hardware gathers): which touch now;
+  // a pair that stopped touching has its history erased (r >= d).
+  auto phase_a = [&](auto lanes, std::size_t p) {
+    using V = decltype(lanes);
+    constexpr std::size_t L = kernels::LanesOf<V>::value;
+    const V dx = kernels::gather<V>(x, pi + p) - kernels::gather<V>(x, pj + p);
+    const V dy = kernels::gather<V>(y, pi + p) - kernels::gather<V>(y, pj + p);
+    const V dz = kernels::gather<V>(z, pi + p) - kernels::gather<V>(z, pj + p);
+    const unsigned now = kernels::lane_bits(dx * dx + dy * dy + dz * dz < V(d2)) & kernels::byte_bits<L>(live + p);
+    const unsigned was = kernels::byte_bits<L>(touch + p);
+    if (now != was)
+      for (std::size_t l = 0; l < L; ++l) {
+        const bool n = (now >> l) & 1u;
+        if (!n && touch[p + l]) pl_.dtx[p + l] = pl_.dty[p + l] = pl_.dtz[p + l] = 0.0;  // erased at r >= d
+        touch[p + l] = n;
+      }
+    for (unsigned m = now; m; m &= m - 1) tl.push_back(std::uint32_t(p + std::size_t(__builtin_ctz(m))));
+  };
+  std::size_t p = begin;
+  if constexpr (W > 1)
+    for (; p + W <= end; p += W) phase_a(T(0.0), p);
+  for (; p < end; ++p) phase_a(0.0, p);
+  // check_blowup's pair tests on r and the speeds (a NaN fails them).
+  for (const std::uint32_t q : tl) {
+    const std::uint32_t i = pi[q], j = pj[q];
     const double dx = x[i] - x[j], dy = y[i] - y[j], dz = z[i] - z[j];
-    const bool now = live[p] && dx * dx + dy * dy + dz * dz < d2;
-    if (!now && touch[p]) pl_.dtx[p] = pl_.dty[p] = pl_.dtz[p] = 0.0;  // erased at r >= d
-    touch[p] = now;
-    if (now) {
-      tl.push_back(std::uint32_t(p));
-      // check_blowup's pair tests on r and the speeds (a NaN fails them).
-      const double r2 = dx * dx + dy * dy + dz * dz;
-      const double vi2 = vx[i] * vx[i] + vy[i] * vy[i] + vz[i] * vz[i];
-      const double vj2 = vx[j] * vx[j] + vy[j] * vy[j] + vz[j] * vz[j];
-      suspect = suspect || !(r2 >= r2_min && vi2 <= v2_max && vj2 <= v2_max);
-    }
+    const double r2 = dx * dx + dy * dy + dz * dz;
+    const double vi2 = vx[i] * vx[i] + vy[i] * vy[i] + vz[i] * vz[i];
+    const double vj2 = vx[j] * vx[j] + vy[j] * vy[j] + vz[j] * vz[j];
+    suspect = suspect || !(r2 >= r2_min && vi2 <= v2_max && vj2 <= v2_max);
   }
   const std::size_t nc = tl.size();
   const std::uint32_t* tp = tl.data();
@@ -584,18 +634,15 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
   // Locked walls keep zero spin: their rotation is simply not integrated.
   const std::size_t w_begin = cfg_.target.rotation == Rotation::Locked ? ps_.n_wall : 0;
   const double inv_m = 1.0 / kMass, inv_i = 1.0 / kInertia;
-  kernels::ab2_component<B>(ps_.x.data(), ps_.vx.data(), ps_.vx_prev.data(), dt, begin, end);
-  kernels::ab2_component<B>(ps_.y.data(), ps_.vy.data(), ps_.vy_prev.data(), dt, begin, end);
-  kernels::ab2_component<B>(ps_.z.data(), ps_.vz.data(), ps_.vz_prev.data(), dt, begin, end);
-  kernels::ab2_from_force<B>(ps_.vx.data(), ps_.fx.data(), ps_.ax_prev.data(), inv_m, dt, begin, end);
-  kernels::ab2_from_force<B>(ps_.vy.data(), ps_.fy.data(), ps_.ay_prev.data(), inv_m, dt, begin, end);
-  kernels::ab2_from_force<B>(ps_.vz.data(), ps_.fz.data(), ps_.az_prev.data(), inv_m, dt, begin, end);
-  const std::size_t wb = std::max(begin, w_begin);
-  if (wb < end) {
-    kernels::ab2_from_force<B>(ps_.wx.data(), ps_.tx.data(), ps_.alx_prev.data(), inv_i, dt, wb, end);
-    kernels::ab2_from_force<B>(ps_.wy.data(), ps_.ty.data(), ps_.aly_prev.data(), inv_i, dt, wb, end);
-    kernels::ab2_from_force<B>(ps_.wz.data(), ps_.tz.data(), ps_.alz_prev.data(), inv_i, dt, wb, end);
-  }
+  const kernels::Ab2Slots fields{ps_.x.data(),        ps_.y.data(),        ps_.z.data(),       ps_.vx.data(),
+                                 ps_.vy.data(),       ps_.vz.data(),       ps_.vx_prev.data(), ps_.vy_prev.data(),
+                                 ps_.vz_prev.data(),  ps_.fx.data(),       ps_.fy.data(),      ps_.fz.data(),
+                                 ps_.ax_prev.data(),  ps_.ay_prev.data(),  ps_.az_prev.data(), ps_.wx.data(),
+                                 ps_.wy.data(),       ps_.wz.data(),       ps_.tx.data(),      ps_.ty.data(),
+                                 ps_.tz.data(),       ps_.alx_prev.data(), ps_.aly_prev.data(), ps_.alz_prev.data()};
+  const std::size_t wb = std::clamp(w_begin, begin, end);
+  if (begin < wb) kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, false, begin, wb);
+  if (wb < end) kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, true, wb, end);
 
   const double r2_out = derived_.R_out * derived_.R_out, z_min = derived_.z_min;
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();
@@ -604,21 +651,40 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
   const double *xr = ps_.x_ref.data(), *yr = ps_.y_ref.data(), *zr = ps_.z_ref.data();
   const double* slack = ps_.rigid_slack.data();
   const std::uint8_t* alive = ps_.alive.data();
+  const std::size_t n_wall = ps_.n_wall;
   std::int64_t leaving = 0;
   bool moved = false;
-  for (std::size_t s = begin; s < end; ++s) {
-    if (!alive[s]) continue;
-    if (s >= ps_.n_wall && (x[s] * x[s] + y[s] * y[s] > r2_out || z[s] < z_min)) {
-      ++leaving;
-      continue;
-    }
-    const double dx = x[s] - xr[s], dy = y[s] - yr[s], dz = z[s] - zr[s];
-    moved = moved || dx * dx + dy * dy + dz * dz > lim2;
+  // W slots from s on: which leave (grains out of the domain, counted) and
+  // whether any live one that stays has moved enough to make a rebuild due.
+  auto check = [&](auto lanes, std::size_t s) {
+    using T = decltype(lanes);
+    constexpr std::size_t W = kernels::LanesOf<T>::value;
+    constexpr unsigned full = (1u << W) - 1;
+    const unsigned live = kernels::byte_bits<W>(alive + s);
+    if (!live) return;
+    const unsigned grain = s >= n_wall ? full : (s + W <= n_wall ? 0u : full & ~((1u << (n_wall - s)) - 1));
+    const T X = kernels::load<T>(x + s), Y = kernels::load<T>(y + s), Z = kernels::load<T>(z + s);
+    const unsigned out = kernels::lane_bits((X * X + Y * Y > T(r2_out)) | (Z < T(z_min))) & grain & live;
+    leaving += __builtin_popcount(out);
+    const unsigned keep = live & ~out;
+    const T dx = X - kernels::load<T>(xr + s), dy = Y - kernels::load<T>(yr + s), dz = Z - kernels::load<T>(zr + s);
+    unsigned mv = kernels::lane_bits(dx * dx + dy * dy + dz * dz > T(lim2));
     if (rigid) {
-      const double dzr = dz - dz_rigid;
-      moved = moved || (slack[s] >= 0.0 ? dx * dx + dy * dy + dzr * dzr > slack[s] * slack[s] : !lattice_state(s));
+      const T sl = kernels::load<T>(slack + s), dzr = dz - T(dz_rigid);
+      const unsigned pos = kernels::lane_bits(sl >= T(0.0));
+      mv |= pos & kernels::lane_bits(dx * dx + dy * dy + dzr * dzr > sl * sl);
+      // slack < 0 (or NaN): due as soon as the grain leaves rigid free flight.
+      for (unsigned neg = ~pos & keep & full; neg; neg &= neg - 1) {
+        const unsigned l = unsigned(__builtin_ctz(neg));
+        if (!lattice_state(s + l)) mv |= 1u << l;
+      }
     }
-  }
+    moved = moved || (mv & keep) != 0;
+  };
+  std::size_t s = begin;
+  if constexpr (!std::is_same_v<B, double>)
+    for (; s + B::size <= end; s += B::size) check(B(0.0), s);
+  for (; s < end; ++s) check(0.0, s);
   sc.leaving += leaving;
   sc.moved = sc.moved || moved;
 }

@@ -145,6 +145,7 @@ class Simulation {
   std::vector<std::array<double, 3>> wall_r0_;
   std::vector<Removal> removals_;
   std::vector<ThreadScratch> scratch_;
+  std::vector<std::size_t> split_pairs_, split_slots_;  // this step's per-thread ranges
   std::vector<double> bfx_, bfy_, bfz_;                 // bond forces on the first wall of each bond
   std::vector<std::uint32_t> bond_i_, bond_j_;
   std::vector<std::uint32_t> wall_bond_start_, wall_bond_;  // per wall: bond << 1 | (wall is second)

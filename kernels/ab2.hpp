@@ -77,4 +77,44 @@ inline void ab2_drift(double* q, double rate, double dt, std::size_t begin, std:
   for (; i < end; ++i) q[i] = q[i] + delta;
 }
 
+/// Every AB2 update of a slot in one pass (SPEC §4): x from v(n), v from
+/// F/m, and, with `rotate`, w from torque/I; each field is read and written
+/// once instead of in nine passes. Bitwise ab2_component + ab2_from_force.
+struct Ab2Slots {
+  double *x, *y, *z, *vx, *vy, *vz, *vx_prev, *vy_prev, *vz_prev;
+  const double *fx, *fy, *fz;
+  double *ax_prev, *ay_prev, *az_prev;
+  double *wx, *wy, *wz;
+  const double *tx, *ty, *tz;
+  double *alx_prev, *aly_prev, *alz_prev;
+};
+template <class T> inline void ab2_slot(const Ab2Slots& a, std::size_t i, double c1, double c0, double inv_m,
+                                        double inv_i, bool rotate) {
+  auto position = [&](double* q, double* v, double* v_prev) {
+    const T r = load<T>(v + i);
+    store<T>(q + i, ab2_advance<T>(load<T>(q + i), r, load<T>(v_prev + i), c1, c0));
+    store<T>(v_prev + i, r);
+  };
+  auto velocity = [&](double* v, const double* f, double* a_prev, double inv) {
+    const T acc = load<T>(f + i) * T(inv);
+    store<T>(v + i, ab2_advance<T>(load<T>(v + i), acc, load<T>(a_prev + i), c1, c0));
+    store<T>(a_prev + i, acc);
+  };
+  position(a.x, a.vx, a.vx_prev), position(a.y, a.vy, a.vy_prev), position(a.z, a.vz, a.vz_prev);
+  velocity(a.vx, a.fx, a.ax_prev, inv_m), velocity(a.vy, a.fy, a.ay_prev, inv_m), velocity(a.vz, a.fz, a.az_prev, inv_m);
+  if (rotate)
+    velocity(a.wx, a.tx, a.alx_prev, inv_i), velocity(a.wy, a.ty, a.aly_prev, inv_i),
+        velocity(a.wz, a.tz, a.alz_prev, inv_i);
+}
+template <class B = BatchD>
+inline void ab2_slots(const Ab2Slots& a, double inv_m, double inv_i, double dt, bool rotate, std::size_t begin,
+                      std::size_t end) {
+  const double c1 = 1.5 * dt, c0 = 0.5 * dt;
+  std::size_t i = begin;
+  if constexpr (!std::is_same_v<B, double>) {
+    for (; i + B::size <= end; i += B::size) ab2_slot<B>(a, i, c1, c0, inv_m, inv_i, rotate);
+  }
+  for (; i < end; ++i) ab2_slot<double>(a, i, c1, c0, inv_m, inv_i, rotate);
+}
+
 }  // namespace granjet::kernels
