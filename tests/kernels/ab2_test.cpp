@@ -63,6 +63,87 @@ TEST(Ab2, Avx512PathEqualsDoublePathBitwise) {
 #endif
 }
 
+// The fused per-slot pass (ab2_slots) against the nine single-component
+// passes on double: the same bits, with and without rotation.
+template <class B>
+void check_fused(const char* arch) {
+  const double dt = 0.0019987, inv_m = 1.0, inv_i = 10.0;
+  for (bool rotate : {false, true})
+    for (std::size_t begin : {0u, 3u})
+      for (std::size_t end : {begin, begin + 5, begin + 8, std::size_t(517)}) {
+        std::vector<std::vector<double>> f(24);
+        for (std::size_t k = 0; k < f.size(); ++k) f[k] = random(600, 100 + k, k < 3 ? 50.0 : 3.0);
+        auto g = f;  // the reference copy
+        auto fields = [](std::vector<std::vector<double>>& a) {
+          return Ab2Slots{a[0].data(),  a[1].data(),  a[2].data(),  a[3].data(),  a[4].data(),  a[5].data(),
+                          a[6].data(),  a[7].data(),  a[8].data(),  a[9].data(),  a[10].data(), a[11].data(),
+                          a[12].data(), a[13].data(), a[14].data(), a[15].data(), a[16].data(), a[17].data(),
+                          a[18].data(), a[19].data(), a[20].data(), a[21].data(), a[22].data(), a[23].data()};
+        };
+        ab2_slots<B>(fields(f), inv_m, inv_i, dt, rotate, begin, end);
+        for (int c = 0; c < 3; ++c) ab2_component<double>(g[c].data(), g[3 + c].data(), g[6 + c].data(), dt, begin, end);
+        for (int c = 0; c < 3; ++c)
+          ab2_from_force<double>(g[3 + c].data(), g[9 + c].data(), g[12 + c].data(), inv_m, dt, begin, end);
+        if (rotate)
+          for (int c = 0; c < 3; ++c)
+            ab2_from_force<double>(g[15 + c].data(), g[18 + c].data(), g[21 + c].data(), inv_i, dt, begin, end);
+        bool all = true;
+        for (std::size_t k = 0; k < f.size(); ++k) all = all && same(f[k], g[k]);
+        EXPECT_TRUE(all) << arch << " ab2_slots rotate=" << rotate << " [" << begin << ", " << end << ")";
+        if (!rotate) EXPECT_TRUE(same(f[15], random(600, 115, 3.0))) << "w untouched without rotation";
+      }
+}
+
+TEST(Ab2, FusedSlotPassEqualsComponentPassesBitwise) {
+  check_fused<double>("double");
+  check_fused<BatchD>("default");
+#if defined(__AVX2__)
+  check_fused<xsimd::batch<double, xsimd::avx2>>("avx2");
+#endif
+#if defined(__AVX512F__)
+  check_fused<xsimd::batch<double, xsimd::avx512f>>("avx512f");
+#endif
+}
+
+// The SIMD shim the contact pass's touch test uses: gathers by 32-bit
+// index, comparison lanes as bits, byte flags as bits.
+template <class B>
+void check_shim(const char* arch) {
+  constexpr std::size_t W = B::size;
+  const auto base = random(4096, 11, 10.0);
+  std::vector<std::uint32_t> idx(W);
+  SplitMix64 g(12);
+  for (int rep = 0; rep < 50; ++rep) {
+    for (auto& i : idx) i = std::uint32_t(g.next() % 4096);
+    alignas(64) double out[W];
+    gather<B>(base.data(), idx.data()).store_aligned(out);
+    unsigned want = 0;
+    for (std::size_t l = 0; l < W; ++l) {
+      EXPECT_EQ(out[l], base[idx[l]]) << arch << " lane " << l;
+      want |= unsigned(out[l] < 0.0) << l;
+    }
+    EXPECT_EQ(lane_bits(B::load_aligned(out) < B(0.0)), want) << arch;
+    std::uint8_t bytes[8];
+    for (std::size_t l = 0; l < W; ++l) bytes[l] = std::uint8_t((want >> l) & 1u ? 1 + rep % 3 : 0);
+    EXPECT_EQ(byte_bits<W>(bytes), want) << arch;
+  }
+  std::uint8_t ones[8] = {1, 1, 1, 1, 1, 1, 1, 1}, zeros[8] = {};
+  EXPECT_EQ(byte_bits<W>(ones), (1u << W) - 1);
+  EXPECT_EQ(byte_bits<W>(zeros), 0u);
+}
+
+TEST(SimdShim, GatherLaneBitsAndByteBits) {
+  check_shim<BatchD>("default");
+#if defined(__AVX2__)
+  check_shim<xsimd::batch<double, xsimd::avx2>>("avx2");
+#endif
+#if defined(__AVX512F__)
+  check_shim<xsimd::batch<double, xsimd::avx512f>>("avx512f");
+#endif
+  EXPECT_EQ(gather<double>(std::vector<double>{1.0, 2.0, 3.0}.data(), std::vector<std::uint32_t>{2}.data()), 3.0);
+  EXPECT_EQ(lane_bits(true), 1u);
+}
+
 TEST(Ab2, FirstStepWithEqualHistoryIsForwardEuler) {
   std::vector<double> q{1.0, -2.0}, r{0.5, 4.0}, rp = r;
   ab2_component<double>(q.data(), r.data(), rp.data(), 0.01, 0, 2);
