@@ -248,6 +248,42 @@ void Simulation::rebuild() {
   nb_.rebuild(ps_, pl_, std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_))));
   set_rigid_slack();
   rebuild_pending_ = false;
+  split_threads_ = 0;  // plan the thread ranges again for the new lists
+}
+
+// Thread ranges of a step (the results do not depend on them). Each thread
+// integrates a slot range and computes the pairs anchored there (anchor =
+// the larger slot, the grain's), so that the positions a thread's contact
+// pass reads are mostly those its own AB2 pass wrote, in its own cache; the
+// boundaries balance an estimate of the work: per slot (AB2, checks,
+// gather), per wall particle (tether, bonds), per candidate pair (the touch
+// test) and per pair with contact history (the contact kernel).
+void Simulation::plan_splits(int T) {
+  constexpr double kSlot = 5, kWall = 12, kPair = 2.2, kTouch = 25;
+  const std::size_t na = ps_.n_active(), np = pl_.size(), nw = std::min(ps_.n_wall, na);
+  split_cost_.assign(na + 1, kSlot);
+  for (std::size_t s = 0; s < nw; ++s) split_cost_[s] += kWall;
+  for (std::size_t p = 0; p < np; ++p) split_cost_[std::max(pl_.i[p], pl_.j[p])] += kPair + (pl_.touch[p] ? kTouch : 0.0);
+  double total = 0;
+  for (std::size_t s = 0; s < na; ++s) total += split_cost_[s];
+  split_slots_.assign(std::size_t(T) + 1, na);
+  split_pairs_.assign(std::size_t(T) + 1, np);
+  split_slots_[0] = split_pairs_[0] = 0;
+  double run = 0;
+  std::size_t s = 0;
+  for (int b = 1; b < T; ++b) {
+    const double goal = total * double(b) / double(T);
+    while (s < na && run + split_cost_[s] <= goal) run += split_cost_[s++];
+    split_slots_[std::size_t(b)] = s;
+  }
+  // Pairs [split_pairs_[b], split_pairs_[b+1]) go to thread b: as many as are
+  // anchored in its slot range (the pair order follows the slot order closely).
+  for (int b = 1; b < T; ++b) {
+    std::size_t count = 0;
+    for (std::size_t p = 0; p < np; ++p) count += std::max(pl_.i[p], pl_.j[p]) < split_slots_[std::size_t(b)];
+    split_pairs_[std::size_t(b)] = count;
+  }
+  split_threads_ = T;
 }
 
 // The rebuild decision of the end of a step, from the state alone (after a
@@ -320,34 +356,8 @@ void Simulation::run_step() {
   const double dz_rigid =
       ps_.n_rigid > 0 ? (ps_.z[na0] + kernels::ab2_drift_delta(-1.0, derived_.contact.dt)) - ps_.z_ref[na0] : 0.0;
   bool observed = false;
-  // Work splits (the results do not depend on them): pairs by candidates
-  // plus the previous step's touching pairs, which cost the contact kernel
-  // too; slots by slots plus the wall particles' tethers and bonds.
-  const std::size_t np_all = pl_.size(), na_all = ps_.n_active();
-  split_pairs_.assign(std::size_t(T) + 1, np_all);
-  split_slots_.assign(std::size_t(T) + 1, na_all);
-  split_pairs_[0] = split_slots_[0] = 0;
-  {
-    constexpr std::size_t kTouchCost = 8, kWallCost = 6;
-    const auto& prev = pl_.touching;  // ascending; empty right after a rebuild
-    const std::size_t total_p = np_all + kTouchCost * prev.size();
-    std::size_t k = 0;
-    for (int b = 1; b < T; ++b) {
-      const std::size_t goal = total_p * std::size_t(b) / std::size_t(T);
-      // cost of [0, p) = p + kTouchCost * #(touching < p)
-      while (k < prev.size() && prev[k] + kTouchCost * (k + 1) <= goal) ++k;
-      std::size_t p = goal > kTouchCost * k ? goal - kTouchCost * k : 0;
-      if (k > 0) p = std::max<std::size_t>(p, prev[k - 1] + 1);
-      split_pairs_[std::size_t(b)] = std::min(p, np_all);
-      const std::size_t nw = std::min(ps_.n_wall, na_all);
-      const std::size_t total_s = na_all + kWallCost * nw, goal_s = total_s * std::size_t(b) / std::size_t(T);
-      split_slots_[std::size_t(b)] = goal_s <= (kWallCost + 1) * nw ? goal_s / (kWallCost + 1) : goal_s - kWallCost * nw;
-    }
-    for (int b = 1; b <= T; ++b) {
-      split_pairs_[std::size_t(b)] = std::max(split_pairs_[std::size_t(b)], split_pairs_[std::size_t(b) - 1]);
-      split_slots_[std::size_t(b)] = std::min(na_all, std::max(split_slots_[std::size_t(b)], split_slots_[std::size_t(b) - 1]));
-    }
-  }
+  // Planned at a rebuild; again whenever the lists changed under it (a restore, a test's mutation).
+  if (split_threads_ != T || split_slots_.back() != ps_.n_active() || split_pairs_.back() != pl_.size()) plan_splits(T);
 #pragma omp parallel num_threads(T)
   {
     const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());

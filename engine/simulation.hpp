@@ -120,6 +120,7 @@ class Simulation {
     bool suspect = false;                  // the blow-up pre-check fired in this thread's ranges
   };
   void rebuild();
+  void plan_splits(int T);
   void release_rigid();
   void set_rigid_slack();
   bool lattice_state(std::size_t s) const;
@@ -145,7 +146,9 @@ class Simulation {
   std::vector<std::array<double, 3>> wall_r0_;
   std::vector<Removal> removals_;
   std::vector<ThreadScratch> scratch_;
-  std::vector<std::size_t> split_pairs_, split_slots_;  // this step's per-thread ranges
+  std::vector<std::size_t> split_pairs_, split_slots_;  // per-thread ranges (plan_splits)
+  std::vector<double> split_cost_;
+  int split_threads_ = 0;                                // the T they were planned for; 0: replan
   std::vector<double> bfx_, bfy_, bfz_;                 // bond forces on the first wall of each bond
   std::vector<std::uint32_t> bond_i_, bond_j_;
   std::vector<std::uint32_t> wall_bond_start_, wall_bond_;  // per wall: bond << 1 | (wall is second)
