@@ -124,6 +124,7 @@ Simulation::Simulation(const Config& cfg, const Derived& derived, const InitialG
     ps_.wx[s] = gw[g][0], ps_.wy[s] = gw[g][1], ps_.wz[s] = gw[g][2];
   }
   wall_r0_ = target_.r0;
+  for (const auto& r : wall_r0_) wall_x0_.push_back(r[0]), wall_y0_.push_back(r[1]), wall_z0_.push_back(r[2]);
   grains_total_ = grains_alive_ = std::int64_t(gx.size());
 
   // run.rigid_jet: the built jet starts as one rigid block in the last slots,
@@ -380,7 +381,7 @@ void Simulation::run_step() {
     const std::size_t se = planned_split ? split_slots_[t + 1] : na * (t + 1) / nt;
     if (first_step_) first_step_history(na + nr * t / nt, na + nr * (t + 1) / nt);
     if (observe) {
-      gather(sb, se, nt);
+      gather<B>(sb, se, nt);
 #pragma omp barrier
 #pragma omp master
       {
@@ -408,7 +409,7 @@ void Simulation::run_step() {
       constexpr std::size_t kChunk = 256;
       for (std::size_t cb = sb; cb < se; cb += kChunk) {
         const std::size_t ce = std::min(se, cb + kChunk);
-        gather(cb, ce, nt);
+        gather<B>(cb, ce, nt);
         integrate<B>(sc, cb, ce, dz_rigid);
       }
     }
@@ -579,6 +580,7 @@ void Simulation::bond_pass(std::size_t begin, std::size_t end) {
 // incidence order), walking only the set bits of the threads' incidence
 // bitsets: the lock-free scatter, O(touching) instead of O(pairs). Wall
 // particles then add their tether and bonds (SPEC §5) in partner order.
+template <class B>
 void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
   if (begin >= end) return;
   for (auto* a : {&ps_.fx, &ps_.fy, &ps_.fz, &ps_.tx, &ps_.ty, &ps_.tz})
@@ -618,12 +620,27 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
     }
     flush();
   }
-  using V = kernels::Vec3<double>;
-  for (std::size_t w = begin; w < std::min(end, ps_.n_wall); ++w) {
-    const V f = kernels::tether_force<double>(
-        bp_, V{ps_.x[w] - wall_r0_[w][0], ps_.y[w] - wall_r0_[w][1], ps_.z[w] - wall_r0_[w][2]},
-        V{ps_.vx[w], ps_.vy[w], ps_.vz[w]});
-    double gx = ps_.fx[w] + f.x, gy = ps_.fy[w] + f.y, gz = ps_.fz[w] + f.z;
+  // Wall particles: the tether (SIMD over walls), then the bonds in partner order.
+  const std::size_t we = std::min(end, ps_.n_wall);
+  auto tether = [&](auto lanes, std::size_t w) {
+    using T = decltype(lanes);
+    using V = kernels::Vec3<T>;
+    using kernels::load;
+    const V f = kernels::tether_force<T>(
+        bp_,
+        V{load<T>(ps_.x.data() + w) - load<T>(wall_x0_.data() + w), load<T>(ps_.y.data() + w) - load<T>(wall_y0_.data() + w),
+          load<T>(ps_.z.data() + w) - load<T>(wall_z0_.data() + w)},
+        V{load<T>(ps_.vx.data() + w), load<T>(ps_.vy.data() + w), load<T>(ps_.vz.data() + w)});
+    kernels::store<T>(ps_.fx.data() + w, load<T>(ps_.fx.data() + w) + f.x);
+    kernels::store<T>(ps_.fy.data() + w, load<T>(ps_.fy.data() + w) + f.y);
+    kernels::store<T>(ps_.fz.data() + w, load<T>(ps_.fz.data() + w) + f.z);
+  };
+  std::size_t w = begin;
+  if constexpr (!std::is_same_v<B, double>)
+    for (; w + B::size <= we; w += B::size) tether(B(0.0), w);
+  for (; w < we; ++w) tether(0.0, w);
+  for (w = begin; w < we; ++w) {
+    double gx = ps_.fx[w], gy = ps_.fy[w], gz = ps_.fz[w];
     for (std::uint32_t e = wall_bond_start_[w]; e < wall_bond_start_[w + 1]; ++e) {
       const std::uint32_t k = wall_bond_[e] >> 1;
       const double sg = (wall_bond_[e] & 1u) ? -1.0 : 1.0;

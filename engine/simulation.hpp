@@ -128,7 +128,7 @@ class Simulation {
   template <class B> void run_step();
   template <class T> void contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end);
   template <class T> void bond_pass(std::size_t begin, std::size_t end);
-  void gather(std::size_t begin, std::size_t end, std::size_t nt);
+  template <class B> void gather(std::size_t begin, std::size_t end, std::size_t nt);
   template <class B> void integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid);
   void first_step_history(std::size_t begin, std::size_t end);
   void wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const;
@@ -144,6 +144,7 @@ class Simulation {
   Neighbours nb_;
   TargetLayout target_;
   std::vector<std::array<double, 3>> wall_r0_;
+  std::vector<double> wall_x0_, wall_y0_, wall_z0_;  // the same sites in SoA, for the SIMD tether
   std::vector<Removal> removals_;
   std::vector<ThreadScratch> scratch_;
   std::vector<std::size_t> split_pairs_, split_slots_;  // per-thread ranges (plan_splits)
