@@ -5,6 +5,7 @@
 #
 #   scripts/validate.sh [--quick] [--output DIR] [--docs DIR] [--jobs N]
 #                       [--threads-per-run N] [--no-lammps] [--dry-run]
+#                       [--choices REGEX]
 #
 #   (full)   DIR (default validation/) gets patterns/, rheology/ and
 #            choices/NAME/ (one ensemble each: runs/*.h5, combined.h5),
@@ -15,6 +16,9 @@
 #   --quick  a tiny version of every step for CI (6 small runs, ~1 minute):
 #            everything, report included, goes to a temporary directory
 #            (or DIR if given); nothing is written to docs/.
+#   --choices REGEX  only the choices-study entries whose name matches
+#            (grep -E; default all: dz_2.5 dz_10 dr_R_over_10 dr_2R_over_5
+#            window_narrow window_wide grain_centre e_eff_e rotation_locked)
 #   --dry-run  write the sweep files and list every ensemble's runs and their
 #            state (granjet ensemble --dry-run); run, analyse, plot nothing.
 # Exit status: 0 if every step succeeded, 1 if any failed (the report is
@@ -29,6 +33,7 @@ jobs=""
 tpr=1
 lammps=1
 dry=0
+choices_re=""
 usage() { sed -n '6,10p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -42,6 +47,8 @@ while [ $# -gt 0 ]; do
     --threads-per-run) [ $# -ge 2 ] || usage; tpr=$2; shift ;;
     --threads-per-run=*) tpr=${1#*=} ;;
     --no-lammps) lammps=0 ;;
+    --choices) [ $# -ge 2 ] || usage; choices_re=$2; shift ;;
+    --choices=*) choices_re=${1#*=} ;;
     --dry-run) dry=1 ;;
     -h|--help) usage ;;
     *) echo "validate.sh: unknown argument '$1'" >&2; usage ;;
@@ -197,6 +204,10 @@ e_eff_e|frictional|\"analysis.e_eff\" = $e_val|e_eff = e = $e_val in the EOS and
 rotation_locked|frictional|\"target.rotation\" = \"locked\"|wall particles do not spin (default free)"
   if [ "$quick" = 1 ]; then
     choices_table=$(printf '%s\n' "$choices_table" | grep -E '^(dz_2\.5)\|')
+  fi
+  if [ -n "$choices_re" ]; then
+    choices_table=$(printf '%s\n' "$choices_table" | grep -E "^($choices_re)\|" || true)
+    [ -n "$choices_table" ] || { echo "validate.sh: --choices '$choices_re' matches no choice" >&2; exit 2; }
   fi
   printf 'name\tfrictions\tchange\tdescription\n' > "$out/choices/choices.tsv"
   while IFS='|' read -r name fr change desc; do
