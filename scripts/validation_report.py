@@ -1262,6 +1262,8 @@ class Report:
                "- machine: %s, %s logical CPUs (nproc)" % (model or "unknown CPU", nproc),
                "- granjet: `%s`%s" % (gj or "granjet", " (%s)" % ver if ver else ""),
                "- data: `%s`" % self.dir)
+        if getattr(self.args, "provenance", ""):
+            self.w("- runs: %s" % self.args.provenance)
         if self.args.quick:
             self.w("", "**Quick mode**: tiny jets (a CI check of the pipeline). The numbers below test the code "
                    "path only and say nothing about the physics; items without data read 'not run'.")
@@ -1340,6 +1342,8 @@ def main(argv=None):
     ap.add_argument("docs")
     ap.add_argument("--granjet", default=os.environ.get("GRANJET", os.path.join(REPO, "build", "granjet")))
     ap.add_argument("--quick", action="store_true", help="label the report as a quick (CI) run")
+    ap.add_argument("--provenance", default=os.environ.get("GRANJET_VALIDATION_PROVENANCE", ""),
+                    help="a line on which builds made the runs (when they are not the commit named above)")
     args = ap.parse_args(argv)
     if not os.path.isdir(args.dir):
         print("validation_report: no directory %s" % args.dir, file=sys.stderr)
