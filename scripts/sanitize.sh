@@ -5,7 +5,8 @@
 # Every report of the tests and of the granjet processes they start goes to
 # BUILD/sanitizer-logs/; the script fails if any test fails or any report is
 # there. GRANJET_SANITIZE_JOBS sets the build's parallel jobs (default 1),
-# GRANJET_TSAN_FILTER the GoogleTest filter of the tsan run.
+# GRANJET_SANITIZE_TIMEOUT the per-test timeout of the asan run (default
+# 1800 s), GRANJET_TSAN_FILTER the GoogleTest filter of the tsan run.
 set -euo pipefail
 mode=${1:-asan}
 here=$(cd "$(dirname "$0")/.." && pwd)
@@ -44,14 +45,24 @@ if [ "$mode" = asan ]; then
   export ASAN_OPTIONS="log_path=$logs/asan:detect_leaks=1:detect_stack_use_after_return=1:check_initialization_order=1:strict_init_order=1"
   export LSAN_OPTIONS="suppressions=$here/scripts/lsan.supp:print_suppressions=0"
   export UBSAN_OPTIONS="log_path=$logs/ubsan:print_stacktrace=1:halt_on_error=1"
+  # gtest_discover_tests gives every test TIMEOUT 300, and a test's own
+  # TIMEOUT wins over ctest --timeout: raise it here, after the build has
+  # (re)generated the test list. The longest tests (the 50-run ensemble, the
+  # schema and streaming runs) need more than 300 s under ASan on a busy
+  # machine. GRANJET_SANITIZE_TIMEOUT sets it (default 1800 s).
+  timeout=${GRANJET_SANITIZE_TIMEOUT:-1800}
+  testfile=$build/tests/CTestTestfile.cmake
+  sed -i '/^# sanitize.sh: timeout/,$d' "$testfile"
+  printf '%s\n' '# sanitize.sh: timeout' 'foreach(t IN LISTS granjet_tests_TESTS)' \
+    "  set_tests_properties(\"\${t}\" PROPERTIES TIMEOUT $timeout)" 'endforeach()' >> "$testfile"
   mpi_test='Ensemble.JobsMpirunAndArrayTasksGiveBitwiseIdenticalCombinedTables'
-  (cd "$build" && ctest --output-on-failure -j 2 --timeout 1800 -E "$mpi_test") || status=$?
+  (cd "$build" && ctest --output-on-failure -j 2 --timeout "$timeout" -E "$mpi_test") || status=$?
   # Open MPI's plugins leak at exit and are unloaded before LeakSanitizer
   # looks: keep them loaded and record whole stacks (slow, so for the one
   # mpirun test only) so that lsan.supp can name them.
   (cd "$build" && ASAN_OPTIONS="$ASAN_OPTIONS:fast_unwind_on_malloc=0" \
      OMPI_MCA_mca_base_component_disable_dlclose=1 PMIX_MCA_mca_base_component_disable_dlclose=1 \
-     ctest --output-on-failure --timeout 1800 -R "$mpi_test") || status=$?
+     ctest --output-on-failure --timeout "$timeout" -R "$mpi_test") || status=$?
 else
   archer=$(ls /usr/lib/llvm-14/lib/libarcher.so)
   export OMP_TOOL_LIBRARIES=$archer
