@@ -51,6 +51,8 @@ if [ "$mode" = asan ]; then
   # schema and streaming runs) need more than 300 s under ASan on a busy
   # machine. GRANJET_SANITIZE_TIMEOUT sets it (default 1800 s).
   timeout=${GRANJET_SANITIZE_TIMEOUT:-1800}
+  # The corpus test's own kill timer (60 s of wall time per case) too.
+  export GRANJET_TEST_TIME_SCALE=${GRANJET_TEST_TIME_SCALE:-10}
   testfile=$build/tests/CTestTestfile.cmake
   sed -i '/^# sanitize.sh: timeout/,$d' "$testfile"
   printf '%s\n' '# sanitize.sh: timeout' 'foreach(t IN LISTS granjet_tests_TESTS)' \

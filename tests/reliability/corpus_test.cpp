@@ -2,6 +2,9 @@
 // refused with exit 2 and one `granjet: error:` line naming the key or file,
 // and nothing is written (SPEC §11 exit codes).
 #include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdlib>
 #include <hdf5.h>
 
 #include <cmath>
@@ -137,8 +140,11 @@ TEST_P(Corpus, ExitsTwoWithOneMessageNamingTheProblemAndWritesNothing) {
   }
   cmd += " " + c.args;
   const auto before = dir.listing();
-  // A case the binary wrongly accepts would run a whole jet: cut it short.
-  const Proc p = sh("timeout -s KILL 60 " + kBinary + " " + cmd);
+  // A case the binary wrongly accepts would run a whole jet: cut it short
+  // (60 s; GRANJET_TEST_TIME_SCALE stretches it for slow builds, e.g. ASan).
+  const char* scale_env = std::getenv("GRANJET_TEST_TIME_SCALE");
+  const double scale = scale_env ? std::max(1.0, std::atof(scale_env)) : 1.0;
+  const Proc p = sh("timeout -s KILL " + std::to_string(int(60 * scale)) + " " + kBinary + " " + cmd);
   EXPECT_EQ(p.status, 2) << cmd << "\n" << p.output;
   const auto lines = lines_of(p.output);
   ASSERT_EQ(lines.size(), 1u) << "one message for a single-problem input:\n" << cmd << "\n" << p.output;
