@@ -74,7 +74,11 @@ else
   # and every kernel (Determinism), through the binary (--threads 2), the
   # pair list and its rebuilds, dense contacts, the analyser.
   export OMP_NUM_THREADS=2
-  filter=${GRANJET_TSAN_FILTER:-"Determinism.*:EndToEnd.OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical:PairList.*:StickingContact.*:ContactHistory.*:TwoGrains.PairMomentumHoldsAtEveryStep:DenseCluster.*:Analyser.*"}
+  # Two threads however few the active slots (the step otherwise runs small
+  # test jets on one thread), so the threaded step, its planned ranges and
+  # the threaded pair search are what TSan sees.
+  export GRANJET_MIN_SLOTS_PER_THREAD=1
+  filter=${GRANJET_TSAN_FILTER:-"Determinism.*:EndToEnd.OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical:PairList.*:StickingContact.*:ContactHistory.*:TwoGrains.PairMomentumHoldsAtEveryStep:DenseCluster.*:Analyser.*:RigidJet.*"}
   echo "tsan filter: $filter"
   "$build/tests/granjet_tests" --gtest_filter="$filter" || status=$?
 fi
