@@ -387,14 +387,7 @@ void Simulation::run_step() {
       {
         observed = true;
         suspect_ = suspect;
-        std::size_t total = 0;
-        for (std::size_t k = 0; k < nt; ++k) total += scratch_[k].touching.size();
-        pl_.touching.resize(total);
-        std::size_t o = 0;
-        for (std::size_t k = 0; k < nt; ++k) {
-          std::copy(scratch_[k].touching.begin(), scratch_[k].touching.end(), pl_.touching.begin() + std::ptrdiff_t(o));
-          o += scratch_[k].touching.size();
-        }
+        collect_touching(nt);
         try {
           observer_(*this);
         } catch (...) {
@@ -419,15 +412,20 @@ void Simulation::run_step() {
   if (failure) std::rethrow_exception(failure);
   if (!observed) {
     suspect_ = false;
-    std::size_t total = 0;
-    for (std::size_t k = 0; k < threads_in_step_; ++k) total += scratch_[k].touching.size();
-    pl_.touching.resize(total);
-    std::size_t o = 0;
-    for (std::size_t k = 0; k < threads_in_step_; ++k) {
-      const auto& tl = scratch_[k].touching;
-      std::copy(tl.begin(), tl.end(), pl_.touching.begin() + std::ptrdiff_t(o));
-      o += tl.size();
-    }
+    collect_touching(threads_in_step_);
+  }
+}
+
+// The step's touching pairs, ascending: the threads' lists in thread order.
+void Simulation::collect_touching(std::size_t nt) {
+  std::size_t total = 0;
+  for (std::size_t k = 0; k < nt; ++k) total += scratch_[k].touching.size();
+  pl_.touching.resize(total);
+  std::size_t o = 0;
+  for (std::size_t k = 0; k < nt; ++k) {
+    const auto& tl = scratch_[k].touching;
+    std::copy(tl.begin(), tl.end(), pl_.touching.begin() + std::ptrdiff_t(o));
+    o += tl.size();
   }
 }
 

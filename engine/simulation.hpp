@@ -121,6 +121,7 @@ class Simulation {
   };
   void rebuild();
   void plan_splits(int T);
+  void collect_touching(std::size_t nt);
   void release_rigid();
   void set_rigid_slack();
   bool lattice_state(std::size_t s) const;
