@@ -23,11 +23,6 @@ constexpr double kMass = 1.0;           // m = 1 (SPEC §1)
 constexpr double kDiameter = 1.0;       // d = 1
 constexpr double kInertia = 0.1;        // I_p = m d^2 / 10 (SPEC §2)
 
-template <class T> struct Lanes { static constexpr std::size_t value = 1; };
-template <class A> struct Lanes<xsimd::batch<double, A>> {
-  static constexpr std::size_t value = xsimd::batch<double, A>::size;
-};
-
 }  // namespace
 
 std::vector<KernelPath> available_kernel_paths() {
@@ -447,7 +442,7 @@ void Simulation::wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t
 // same, kernels/simd.hpp), then their incidence bits for the gather.
 template <class T>
 void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end) {
-  constexpr std::size_t W = Lanes<T>::value;
+  constexpr std::size_t W = kernels::LanesOf<T>::value;
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
   const double *vx = ps_.vx.data(), *vy = ps_.vy.data(), *vz = ps_.vz.data();
   const double *wx = ps_.wx.data(), *wy = ps_.wy.data(), *wz = ps_.wz.data();
@@ -548,7 +543,7 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
 // Bonds of the target (SPEC §5) into bond-indexed buffers, SIMD like contacts.
 template <class T>
 void Simulation::bond_pass(std::size_t begin, std::size_t end) {
-  constexpr std::size_t W = Lanes<T>::value;
+  constexpr std::size_t W = kernels::LanesOf<T>::value;
   using V = kernels::Vec3<T>;
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
   const double *vx = ps_.vx.data(), *vy = ps_.vy.data(), *vz = ps_.vz.data();
