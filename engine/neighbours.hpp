@@ -70,6 +70,7 @@ class Neighbours {
   };
   std::vector<Item> items_;
   std::vector<std::uint32_t> order_;
+  std::vector<std::uint64_t> inc_keys_;  // build_incidences: partner id << 32 | entry
   std::vector<std::uint32_t> cell_slots_, cell_start_;
   std::vector<std::uint64_t> cell_key_;
   std::vector<std::uint32_t> cell_cx_, cell_cy_, cell_cz_;
@@ -80,7 +81,8 @@ class Neighbours {
   // dense_used_ lists the entries set, to clear them at the next rebuild.
   std::vector<std::uint32_t> dense_, dense_used_;
   struct alignas(64) ThreadPairs {
-    std::vector<std::uint32_t> i, j;
+    std::vector<std::uint32_t> i, j;  // the first n entries are the thread's pairs
+    std::size_t n = 0;
   };
   std::vector<ThreadPairs> thread_pairs_;
   bool use_dense_ = false;

@@ -145,6 +145,7 @@ Simulation::Simulation(const Config& cfg, const Derived& derived, const InitialG
   // which a serial loop over the sorted bond list adds them).
   for (const auto& b : target_.bonds) bond_i_.push_back(b[0]), bond_j_.push_back(b[1]);
   bfx_.assign(bond_i_.size(), 0.0), bfy_ = bfx_, bfz_ = bfx_;
+  bonds_by_wall_ = std::is_sorted(bond_i_.begin(), bond_i_.end());
   {
     std::vector<std::vector<std::pair<std::uint32_t, std::uint32_t>>> per(n_wall);
     for (std::uint32_t k = 0; k < bond_i_.size(); ++k) {
@@ -256,6 +257,7 @@ void Simulation::rebuild() {
 // test) and per pair with contact history (the contact kernel).
 void Simulation::plan_splits(int T) {
   constexpr double kSlot = 5, kWall = 12, kPair = 2.2, kTouch = 25;
+  constexpr double kCutSlack = 0.04;  // of a thread's share
   const std::size_t na = ps_.n_active(), np = pl_.size(), nw = std::min(ps_.n_wall, na);
   split_cost_.assign(na + 1, kSlot);
   for (std::size_t s = 0; s < nw; ++s) split_cost_[s] += kWall;
@@ -265,12 +267,35 @@ void Simulation::plan_splits(int T) {
   split_slots_.assign(std::size_t(T) + 1, na);
   split_pairs_.assign(std::size_t(T) + 1, np);
   split_slots_[0] = split_pairs_[0] = 0;
-  double run = 0;
-  std::size_t s = 0;
-  for (int b = 1; b < T; ++b) {
-    const double goal = total * double(b) / double(T);
-    while (s < na && run + split_cost_[s] <= goal) run += split_cost_[s++];
-    split_slots_[std::size_t(b)] = s;
+  // Each cut goes, within a few percent of a thread's share of its balanced
+  // place, to the slot the fewest pairs cross: the two threads of a crossing
+  // pair read what the other has just written, and a cache line moving
+  // between the cores costs ~250 ns here (perf/STEP.md).
+  if (T > 1) {
+    split_cum_.assign(na + 1, 0.0);  // cost of slots [0, k)
+    for (std::size_t k = 0; k < na; ++k) split_cum_[k + 1] = split_cum_[k] + split_cost_[k];
+    split_cross_.assign(na + 2, 0);  // then: pairs across a cut before slot k
+    for (std::size_t p = 0; p < np; ++p) {
+      ++split_cross_[std::min(pl_.i[p], pl_.j[p]) + 1];
+      --split_cross_[std::max(pl_.i[p], pl_.j[p]) + 1];
+    }
+    for (std::size_t k = 1; k <= na; ++k) split_cross_[k] += split_cross_[k - 1];
+    const double slack = kCutSlack * total / double(T);
+    const auto cum0 = split_cum_.begin(), cum1 = split_cum_.end();
+    std::size_t prev = 0;
+    for (int b = 1; b < T; ++b) {
+      const double goal = total * double(b) / double(T);
+      const auto at = [&](auto it) { return std::size_t(it - cum0); };
+      const std::size_t balanced = std::max(prev, at(std::upper_bound(cum0, cum1, goal)) - 1);
+      const std::size_t lo = std::max(prev, at(std::lower_bound(cum0, cum1, goal - slack)));
+      const std::size_t hi = std::max(lo, at(std::upper_bound(cum0, cum1, goal + slack)) - 1);
+      std::size_t best = balanced;
+      for (std::size_t q = lo; q <= std::min(hi, na); ++q) {
+        const auto dq = [&](std::size_t u) { return u > balanced ? u - balanced : balanced - u; };
+        if (split_cross_[q] < split_cross_[best] || (split_cross_[q] == split_cross_[best] && dq(q) < dq(best))) best = q;
+      }
+      split_slots_[std::size_t(b)] = prev = best;
+    }
   }
   // Pairs [split_pairs_[b], split_pairs_[b+1]) go to thread b: as many as are
   // anchored in its slot range (the pair order follows the slot order closely).
@@ -278,6 +303,17 @@ void Simulation::plan_splits(int T) {
     std::size_t count = 0;
     for (std::size_t p = 0; p < np; ++p) count += std::max(pl_.i[p], pl_.j[p]) < split_slots_[std::size_t(b)];
     split_pairs_[std::size_t(b)] = count;
+  }
+  // Each thread's walls: their tethers and wall checks, and the bonds listed
+  // under them (bond_i_ ascending), so that no thread reads walls another one
+  // has just integrated.
+  split_bonds_.assign(std::size_t(T) + 1, bond_i_.size());
+  split_bonds_[0] = 0;
+  for (int b = 1; b < T; ++b) {
+    const std::size_t w = std::min(split_slots_[std::size_t(b)], nw);
+    split_bonds_[std::size_t(b)] =
+        bonds_by_wall_ ? std::size_t(std::lower_bound(bond_i_.begin(), bond_i_.end(), std::uint32_t(w)) - bond_i_.begin())
+                       : bond_i_.size() * std::size_t(b) / std::size_t(T);
   }
   split_threads_ = T;
 }
@@ -362,18 +398,22 @@ void Simulation::run_step() {
     const std::size_t np = pl_.size(), nbond = bond_i_.size(), na = ps_.n_active(), nr = ps_.n_rigid;
     // The splits assume T threads; with fewer, the plain even split.
     const bool planned_split = nt == std::size_t(T);
-    if (planned_split)
+    const std::size_t sb = planned_split ? split_slots_[t] : na * t / nt;
+    const std::size_t se = planned_split ? split_slots_[t + 1] : na * (t + 1) / nt;
+    const std::size_t nw = std::min(ps_.n_wall, na);
+    if (planned_split) {
       contact_pass<B>(sc, split_pairs_[t], split_pairs_[t + 1]);
-    else
+      bond_pass<B>(split_bonds_[t], split_bonds_[t + 1]);
+      wall_precheck(sc, std::min(sb, nw), std::min(se, nw));
+    } else {
       contact_pass<B>(sc, np * t / nt, np * (t + 1) / nt);
-    bond_pass<B>(nbond * t / nt, nbond * (t + 1) / nt);
-    wall_precheck(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
+      bond_pass<B>(nbond * t / nt, nbond * (t + 1) / nt);
+      wall_precheck(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
+    }
 #pragma omp barrier
     bool suspect = false;
     for (std::size_t k = 0; k < nt; ++k) suspect = suspect || scratch_[k].suspect;
     const bool observe = bool(observer_) && (planned || suspect);
-    const std::size_t sb = planned_split ? split_slots_[t] : na * t / nt;
-    const std::size_t se = planned_split ? split_slots_[t + 1] : na * (t + 1) / nt;
     if (first_step_) first_step_history(na + nr * t / nt, na + nr * (t + 1) / nt);
     if (observe) {
       gather<B>(sb, se, nt);

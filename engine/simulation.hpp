@@ -148,8 +148,10 @@ class Simulation {
   std::vector<double> wall_x0_, wall_y0_, wall_z0_;  // the same sites in SoA, for the SIMD tether
   std::vector<Removal> removals_;
   std::vector<ThreadScratch> scratch_;
-  std::vector<std::size_t> split_pairs_, split_slots_;  // per-thread ranges (plan_splits)
-  std::vector<double> split_cost_;
+  std::vector<std::size_t> split_pairs_, split_slots_, split_bonds_;  // per-thread ranges (plan_splits)
+  bool bonds_by_wall_ = false;  // bond_i_ ascending: a thread's bonds are those of its walls
+  std::vector<double> split_cost_, split_cum_;
+  std::vector<std::int32_t> split_cross_;  // pairs across a cut before each slot
   int split_threads_ = 0;                                // the T they were planned for; 0: replan
   std::vector<double> bfx_, bfy_, bfz_;                 // bond forces on the first wall of each bond
   std::vector<std::uint32_t> bond_i_, bond_j_;
