@@ -60,6 +60,11 @@ struct Accumulators {
   double sum_fz = 0;
   std::int64_t fz_steps = 0;
   double particle_steps = 0;
+  // Throughput record (/performance): summed over the sessions of a resumed
+  // run; threads and kernel of the last session.
+  double wall_seconds = 0;
+  std::int64_t sessions = 0, threads = 0;
+  std::string kernel;
 };
 
 Snapshot take_snapshot(const Simulation& sim) {
@@ -305,6 +310,29 @@ std::string xdmf_path(const std::string& h5path) {
   return (p.parent_path() / p.stem()).string() + ".xdmf";
 }
 
+/// Where the run's time went, for users who track throughput: attributes
+/// only, so that equal runs still have equal datasets (SPEC §12).
+void write_performance(h5::Node g, const Accumulators& acc) {
+  g.attr("wall_seconds", acc.wall_seconds);
+  g.attr("particle_steps", acc.particle_steps);
+  g.attr("particle_steps_per_s", acc.wall_seconds > 0 ? acc.particle_steps / acc.wall_seconds : 0.0);
+  g.attr("sessions", acc.sessions);
+  g.attr("threads", acc.threads);
+  g.attr("kernel", acc.kernel);
+  char host[256] = {};
+  if (gethostname(host, sizeof host - 1) != 0) host[0] = 0;
+  g.attr("host", std::string(host));
+  std::string cpu;
+  std::ifstream info("/proc/cpuinfo");
+  for (std::string line; cpu.empty() && std::getline(info, line);) {
+    const auto colon = line.find(':');
+    if (line.rfind("model name", 0) != 0 || colon == std::string::npos) continue;
+    const auto first = line.find_first_not_of(' ', colon + 1);
+    cpu = first == std::string::npos ? std::string() : line.substr(first);
+  }
+  g.attr("cpu", cpu);
+}
+
 /// The run file: written whole under a temporary name, then renamed.
 void write_run_file(const std::string& path, const Simulation& sim, const Accumulators& acc, const Analyser& an,
                     const std::string& status) {
@@ -324,6 +352,7 @@ void write_run_file(const std::string& path, const Simulation& sim, const Accumu
       write_snapshot(snaps.group(name), acc.snapshots[k]);
     }
     write_snapshot(f.group("final"), final_state);
+    write_performance(f.group("performance"), acc);
     f.save(tmp);
   } catch (...) {
     std::error_code ec;
@@ -374,6 +403,8 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
     ac.attr("sum_fz", acc.sum_fz);
     ac.attr("fz_steps", acc.fz_steps);
     ac.attr("particle_steps", acc.particle_steps);
+    ac.attr("wall_seconds", acc.wall_seconds);
+    ac.attr("sessions", acc.sessions);
     write_timeseries(f.group("timeseries"), acc.ts);
     {
       const auto& rm = sim.removals();
@@ -451,6 +482,8 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   acc.sum_fz = ac.attr_double("sum_fz");
   acc.fz_steps = ac.attr_int("fz_steps");
   acc.particle_steps = ac.attr_double("particle_steps");
+  acc.wall_seconds = ac.has_attr("wall_seconds") ? ac.attr_double("wall_seconds") : 0.0;  // older checkpoints: unknown
+  acc.sessions = ac.has_attr("sessions") ? ac.attr_int("sessions") : 0;
   auto ts = f.open_group("timeseries");
   acc.ts.t = ts.read_double("t");
   acc.ts.grains = ts.read_int("grains");
@@ -749,6 +782,11 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
   auto last_report = t0;
   const std::int64_t step_begin = sim.step_index();
   const double particle_steps_begin = acc.particle_steps;
+  const double wall_before = acc.wall_seconds;
+  acc.sessions += 1;
+  acc.threads = threads;
+  acc.kernel = kernel_path_name(sim.kernel());
+  auto stamp = [&]() { acc.wall_seconds = wall_before + std::chrono::duration<double>(clock::now() - t0).count(); };
   auto progress = [&](bool final_line) {
     const double wall = std::chrono::duration<double>(clock::now() - t0).count();
     const double rate = wall > 0 ? double(sim.step_index() - step_begin) / wall : 0.0;
@@ -769,11 +807,14 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
       const std::int64_t grains_before = sim.grains_in_run();
       sim.step();
       after_step(first, grains_before);
-      if (der.checkpoint_stride > 0 && sim.global_step() % der.checkpoint_stride == 0 && !sim.done())
+      if (der.checkpoint_stride > 0 && sim.global_step() % der.checkpoint_stride == 0 && !sim.done()) {
+        stamp();
         write_checkpoint(ckpt, sim, acc, an, "running");
+      }
       if (stop_at >= 0 && sim.step_index() == stop_at) g_signal = SIGINT;
       if (g_signal) {
         const int sig = g_signal;
+        stamp();
         write_checkpoint(ckpt, sim, acc, an, "interrupted");
         write_run_file(path, sim, acc, an, "interrupted");
         if (!req.quiet && tty) err << "\n";
@@ -795,6 +836,7 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
     if (!req.quiet && tty) err << "\n";
     err << req.label << "run failed at t = " << sim.time() << ": " << e.what() << "\n";
     try {
+      stamp();
       write_checkpoint(ckpt, sim, acc, an, "failed");
       write_run_file(path, sim, acc, an, "failed");
     } catch (const std::exception& w) {
@@ -805,6 +847,7 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
   }
   if (!req.quiet) progress(true);
   const double wall = std::chrono::duration<double>(clock::now() - t0).count();
+  stamp();
   write_run_file(path, sim, acc, an, "complete");
   std::error_code ec;
   fs::remove(ckpt, ec);

@@ -178,6 +178,35 @@ TEST(EndToEnd, InterruptedRunResumesToTheSameDatasets) {
   expect_same_datasets(ref, out, kCompared);
 }
 
+// /performance: what a user tracking throughput reads from the file itself,
+// summed over the sessions of a resumed run.
+TEST(EndToEnd, RunFileRecordsItsWallTimeThreadsAndThroughputOverSessions) {
+  TempDir dir;
+  const auto one = dir / "one.h5", two = dir / "two.h5";
+  ASSERT_EQ(run(kSmallJet + kOneThread + "--output " + one).status, 0);
+  const std::string args = kSmallJet + kOneThread + "--output " + two;
+  const std::string first = "GRANJET_INTERRUPT_AT_STEP=2000 " + std::string(GRANJET_BINARY) + " " + args + " >/dev/null 2>&1";
+  ASSERT_EQ(WEXITSTATUS(std::system(first.c_str())), 130);
+  const double wall_first = File::open_read(two).open_group("performance").attr_double("wall_seconds");
+  ASSERT_EQ(run(args).status, 0);
+  for (const auto& [path, sessions] : {std::pair{one, 1}, std::pair{two, 2}}) {
+    SCOPED_TRACE(path);
+    auto g = File::open_read(path).open_group("performance");
+    const double wall = g.attr_double("wall_seconds"), ps = g.attr_double("particle_steps");
+    EXPECT_EQ(g.attr_int("sessions"), sessions);
+    EXPECT_EQ(g.attr_int("threads"), 1);
+    EXPECT_FALSE(g.attr_string("kernel").empty());
+    EXPECT_GT(wall, 0.0);
+    // Every grain and wall particle of every step (the summary's count): at
+    // least the 2,000 grains over the 15,000 steps to t = 30 less what left.
+    EXPECT_GT(ps, 1.0e6);
+    EXPECT_NEAR(g.attr_double("particle_steps_per_s"), ps / wall, 1e-9 * ps / wall);
+  }
+  auto a = File::open_read(one).open_group("performance"), b = File::open_read(two).open_group("performance");
+  EXPECT_EQ(a.attr_double("particle_steps"), b.attr_double("particle_steps"));  // the same steps, split in two
+  EXPECT_GE(b.attr_double("wall_seconds"), wall_first);
+}
+
 TEST(EndToEnd, BadInputExitsTwoNamingTheKeyAndWritesNothing) {
   TempDir dir;
   std::ofstream(dir / "both.toml") << "[integration]\ndt = 0.001\ndt_fraction = 0.01\n";
