@@ -871,6 +871,20 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
         << (wall > 0 ? (acc.particle_steps - particle_steps_begin) / wall : 0.0) << " particle-steps/s\n"
         << std::defaultfloat;
   }
+  // GRANJET_PHASE_TIMES=1: where the steps' time went, per thread.
+  const auto& phases = sim.phase_times();
+  for (std::size_t t = 0; t < phases.size(); ++t) {
+    const auto& ph = phases[t];
+    auto per = [](double s, double n) { return n > 0 ? 1e9 * s / n : 0.0; };
+    char line[320];
+    std::snprintf(line, sizeof line,
+                  "%sphases, thread %zu: %lld steps; contacts %.2f s (%.2f ns/pair, %.0f pairs/step); barrier %.2f s; "
+                  "gather+AB2 %.2f s (%.2f ns/slot); rebuilds %.2f s\n",
+                  req.label.c_str(), t, (long long)ph.steps, ph.contacts, per(ph.contacts, ph.pairs),
+                  ph.steps ? ph.pairs / double(ph.steps) : 0.0, ph.barrier, ph.integrate, per(ph.integrate, ph.slots),
+                  ph.rebuild);
+    err << line;
+  }
   return result;
 }
 

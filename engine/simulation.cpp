@@ -160,6 +160,7 @@ Simulation::Simulation(const Config& cfg, const Derived& derived, const InitialG
     }
   }
   if (const char* e = std::getenv("GRANJET_MIN_SLOTS_PER_THREAD")) set_min_slots_per_thread(std::atol(e));
+  if (const char* e = std::getenv("GRANJET_PHASE_TIMES")) phase_timing_ = std::atoi(e) != 0;
   rebuild();
   rebuild_known_ = true;
 }
@@ -339,7 +340,14 @@ bool Simulation::rebuild_due_serial() const {
 
 void Simulation::step() {
   if (!rebuild_known_) rebuild_pending_ = rebuild_due_serial();
-  if (rebuild_pending_) rebuild();
+  if (rebuild_pending_) {
+    const double t0 = phase_timing_ ? omp_get_wtime() : 0.0;
+    rebuild();
+    if (phase_timing_) {
+      if (phases_.empty()) phases_.resize(1);
+      phases_[0].rebuild += omp_get_wtime() - t0;
+    }
+  }
   switch (kernel_) {
 #if defined(__AVX512F__)
     case KernelPath::Avx512: run_step<xsimd::batch<double, xsimd::avx512f>>(); break;
@@ -372,6 +380,8 @@ void Simulation::run_step() {
   // not depend on the thread count.
   const int T = std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_)));
   if (scratch_.size() < std::size_t(T)) scratch_.resize(std::size_t(T));  // grows once; entries past T idle
+  if (phase_timing_ && phases_.size() < std::size_t(T)) phases_.resize(std::size_t(T));
+  const bool timing = phase_timing_;
   const std::size_t words = (2 * pl_.size() + 63) / 64;
   for (auto& sc : scratch_) {
     sc.bits.resize(words);
@@ -401,6 +411,7 @@ void Simulation::run_step() {
     const std::size_t sb = planned_split ? split_slots_[t] : na * t / nt;
     const std::size_t se = planned_split ? split_slots_[t + 1] : na * (t + 1) / nt;
     const std::size_t nw = std::min(ps_.n_wall, na);
+    const double a0 = timing ? omp_get_wtime() : 0.0;
     if (planned_split) {
       contact_pass<B>(sc, split_pairs_[t], split_pairs_[t + 1]);
       bond_pass<B>(split_bonds_[t], split_bonds_[t + 1]);
@@ -410,7 +421,9 @@ void Simulation::run_step() {
       bond_pass<B>(nbond * t / nt, nbond * (t + 1) / nt);
       wall_precheck(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
     }
+    const double a1 = timing ? omp_get_wtime() : 0.0;
 #pragma omp barrier
+    const double a2 = timing ? omp_get_wtime() : 0.0;
     bool suspect = false;
     for (std::size_t k = 0; k < nt; ++k) suspect = suspect || scratch_[k].suspect;
     const bool observe = bool(observer_) && (planned || suspect);
@@ -440,6 +453,12 @@ void Simulation::run_step() {
         gather<B>(cb, ce, nt);
         integrate<B>(sc, cb, ce, dz_rigid);
       }
+    }
+    if (timing) {
+      PhaseTimes& ph = phases_[t];
+      ph.contacts += a1 - a0, ph.barrier += a2 - a1, ph.integrate += omp_get_wtime() - a2;
+      ph.pairs += double(planned_split ? split_pairs_[t + 1] - split_pairs_[t] : np * (t + 1) / nt - np * t / nt);
+      ph.touching += double(sc.touching.size()), ph.slots += double(se - sb), ++ph.steps;
     }
     if (!failure && nr > 0)
       kernels::ab2_drift<B>(ps_.z.data(), -1.0, derived_.contact.dt, na + nr * t / nt, na + nr * (t + 1) / nt);

@@ -98,6 +98,23 @@ class Simulation {
   void release_all_rigid();
   /// A step runs on min(threads, active slots / n) threads (default 2,500;
   /// also the environment's GRANJET_MIN_SLOTS_PER_THREAD): 1 uses every thread.
+  /// Wall seconds per thread in each phase of the steps since timing was
+  /// switched on (GRANJET_PHASE_TIMES=1 in the environment, or here), and the
+  /// items each handled: for profiling where a step's time goes on 1 and 2
+  /// threads (perf/STEP.md). Off, it costs one branch per step.
+  struct alignas(64) PhaseTimes {
+    double contacts = 0;   // contact pass, bonds and wall checks of the thread's ranges
+    double barrier = 0;    // waiting for the other threads after it
+    double integrate = 0;  // gather + AB2 + checks (and the observer, on recording steps)
+    double rebuild = 0;    // rebuilds (thread 0, before the parallel region)
+    double pairs = 0, touching = 0, slots = 0;
+    std::int64_t steps = 0;
+  };
+  void set_phase_timing(bool on) {
+    phase_timing_ = on;
+    phases_.assign(phases_.size(), PhaseTimes{});
+  }
+  const std::vector<PhaseTimes>& phase_times() const { return phases_; }
   void set_min_slots_per_thread(std::int64_t n) { min_slots_per_thread_ = std::size_t(std::max<std::int64_t>(1, n)); }
 
   // Mutable access for tests and checkpoints (invalidates the cached
@@ -148,6 +165,8 @@ class Simulation {
   std::vector<double> wall_x0_, wall_y0_, wall_z0_;  // the same sites in SoA, for the SIMD tether
   std::vector<Removal> removals_;
   std::vector<ThreadScratch> scratch_;
+  bool phase_timing_ = false;
+  std::vector<PhaseTimes> phases_;
   std::vector<std::size_t> split_pairs_, split_slots_, split_bonds_;  // per-thread ranges (plan_splits)
   bool bonds_by_wall_ = false;  // bond_i_ ascending: a thread's bonds are those of its walls
   std::vector<double> split_cost_, split_cum_;

@@ -379,6 +379,36 @@ TEST(ContactHistory, IsErasedWhenThePairSeparates) {
   EXPECT_TRUE(had_history);
 }
 
+TEST(PhaseTimes, CountEveryStepAndItemOnlyWhileSwitchedOn) {
+  // Two grains colliding: one candidate pair, touching for part of the run.
+  const scenes::ThreadCount one_thread(1);
+  const Config cfg = scenes::config_without_target({"run.steps=1000000"});
+  const Derived der = scenes::derived_for_initial(cfg);
+  const InitialGrains g = scenes::two_grains({1.001, 0.0, 0.0}, {-0.2, 0.0, 0.0}, {0, 0, 1}, {0, 0, -0.5});
+  Simulation sim(cfg, der, &g);
+  for (int k = 0; k < 10; ++k) sim.step();
+  EXPECT_TRUE(sim.phase_times().empty() || sim.phase_times()[0].steps == 0) << "counted while off";
+  sim.set_phase_timing(true);
+  std::int64_t touching = 0;
+  const int steps = 200;
+  for (int k = 0; k < steps; ++k) {
+    sim.step();
+    touching += sim.contacts();
+  }
+  ASSERT_FALSE(sim.phase_times().empty());
+  const auto& ph = sim.phase_times()[0];
+  EXPECT_EQ(ph.steps, steps);
+  EXPECT_EQ(ph.pairs, double(steps) * double(sim.pairs().size()));
+  EXPECT_EQ(ph.touching, double(touching));
+  EXPECT_GT(touching, 0);
+  EXPECT_EQ(ph.slots, double(steps) * double(sim.active_particles()));
+  EXPECT_GT(ph.contacts + ph.integrate, 0.0);
+  EXPECT_GE(ph.barrier, 0.0);
+  sim.set_phase_timing(false);
+  sim.step();
+  EXPECT_EQ(sim.phase_times()[0].steps, 0) << "switching off clears and stops the counts";
+}
+
 /// Every grain's x, v, w after `steps` steps, ordered by id.
 std::vector<double> final_state(const Config& cfg, const InitialGrains* g, int threads, std::int64_t steps) {
   const int saved = omp_get_max_threads();
