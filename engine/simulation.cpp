@@ -258,7 +258,6 @@ void Simulation::rebuild() {
 // test) and per pair with contact history (the contact kernel).
 void Simulation::plan_splits(int T) {
   constexpr double kSlot = 5, kWall = 12, kPair = 2.2, kTouch = 25;
-  constexpr double kCutSlack = 0.04;  // of a thread's share
   const std::size_t na = ps_.n_active(), np = pl_.size(), nw = std::min(ps_.n_wall, na);
   split_cost_.assign(na + 1, kSlot);
   for (std::size_t s = 0; s < nw; ++s) split_cost_[s] += kWall;
@@ -268,35 +267,12 @@ void Simulation::plan_splits(int T) {
   split_slots_.assign(std::size_t(T) + 1, na);
   split_pairs_.assign(std::size_t(T) + 1, np);
   split_slots_[0] = split_pairs_[0] = 0;
-  // Each cut goes, within a few percent of a thread's share of its balanced
-  // place, to the slot the fewest pairs cross: the two threads of a crossing
-  // pair read what the other has just written, and a cache line moving
-  // between the cores costs ~250 ns here (perf/STEP.md).
-  if (T > 1) {
-    split_cum_.assign(na + 1, 0.0);  // cost of slots [0, k)
-    for (std::size_t k = 0; k < na; ++k) split_cum_[k + 1] = split_cum_[k] + split_cost_[k];
-    split_cross_.assign(na + 2, 0);  // then: pairs across a cut before slot k
-    for (std::size_t p = 0; p < np; ++p) {
-      ++split_cross_[std::min(pl_.i[p], pl_.j[p]) + 1];
-      --split_cross_[std::max(pl_.i[p], pl_.j[p]) + 1];
-    }
-    for (std::size_t k = 1; k <= na; ++k) split_cross_[k] += split_cross_[k - 1];
-    const double slack = kCutSlack * total / double(T);
-    const auto cum0 = split_cum_.begin(), cum1 = split_cum_.end();
-    std::size_t prev = 0;
-    for (int b = 1; b < T; ++b) {
-      const double goal = total * double(b) / double(T);
-      const auto at = [&](auto it) { return std::size_t(it - cum0); };
-      const std::size_t balanced = std::max(prev, at(std::upper_bound(cum0, cum1, goal)) - 1);
-      const std::size_t lo = std::max(prev, at(std::lower_bound(cum0, cum1, goal - slack)));
-      const std::size_t hi = std::max(lo, at(std::upper_bound(cum0, cum1, goal + slack)) - 1);
-      std::size_t best = balanced;
-      for (std::size_t q = lo; q <= std::min(hi, na); ++q) {
-        const auto dq = [&](std::size_t u) { return u > balanced ? u - balanced : balanced - u; };
-        if (split_cross_[q] < split_cross_[best] || (split_cross_[q] == split_cross_[best] && dq(q) < dq(best))) best = q;
-      }
-      split_slots_[std::size_t(b)] = prev = best;
-    }
+  double run = 0;
+  std::size_t s = 0;
+  for (int b = 1; b < T; ++b) {
+    const double goal = total * double(b) / double(T);
+    while (s < na && run + split_cost_[s] <= goal) run += split_cost_[s++];
+    split_slots_[std::size_t(b)] = s;
   }
   // Pairs [split_pairs_[b], split_pairs_[b+1]) go to thread b: as many as are
   // anchored in its slot range (the pair order follows the slot order closely).

@@ -96,8 +96,6 @@ class Simulation {
   /// Releases every rigid grain into the simulation at the next step (as if
   /// run.rigid_jet were false from here on; the dynamics do not change).
   void release_all_rigid();
-  /// A step runs on min(threads, active slots / n) threads (default 2,500;
-  /// also the environment's GRANJET_MIN_SLOTS_PER_THREAD): 1 uses every thread.
   /// Wall seconds per thread in each phase of the steps since timing was
   /// switched on (GRANJET_PHASE_TIMES=1 in the environment, or here), and the
   /// items each handled: for profiling where a step's time goes on 1 and 2
@@ -115,6 +113,8 @@ class Simulation {
     phases_.assign(phases_.size(), PhaseTimes{});
   }
   const std::vector<PhaseTimes>& phase_times() const { return phases_; }
+  /// A step runs on min(threads, active slots / n) threads (default 2,500;
+  /// also the environment's GRANJET_MIN_SLOTS_PER_THREAD): 1 uses every thread.
   void set_min_slots_per_thread(std::int64_t n) { min_slots_per_thread_ = std::size_t(std::max<std::int64_t>(1, n)); }
 
   // Mutable access for tests and checkpoints (invalidates the cached
@@ -169,8 +169,7 @@ class Simulation {
   std::vector<PhaseTimes> phases_;
   std::vector<std::size_t> split_pairs_, split_slots_, split_bonds_;  // per-thread ranges (plan_splits)
   bool bonds_by_wall_ = false;  // bond_i_ ascending: a thread's bonds are those of its walls
-  std::vector<double> split_cost_, split_cum_;
-  std::vector<std::int32_t> split_cross_;  // pairs across a cut before each slot
+  std::vector<double> split_cost_;
   int split_threads_ = 0;                                // the T they were planned for; 0: replan
   std::vector<double> bfx_, bfy_, bfz_;                 // bond forces on the first wall of each bond
   std::vector<std::uint32_t> bond_i_, bond_j_;
