@@ -311,7 +311,7 @@ std::string xdmf_path(const std::string& h5path) {
 }
 
 /// Where the run's time went, for users who track throughput: attributes
-/// only, so that equal runs still have equal datasets (SPEC §12).
+/// only, so that equal runs still have equal datasets (SPEC §11, the HDF5 layout).
 void write_performance(h5::Node g, const Accumulators& acc) {
   g.attr("wall_seconds", acc.wall_seconds);
   g.attr("particle_steps", acc.particle_steps);
