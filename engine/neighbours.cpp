@@ -205,7 +205,6 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
   const double rc = d_ + skin_, rc2 = rc * rc;
   const double *x = ps.x.data(), *y = ps.y.data(), *z = ps.z.data();
   const std::uint32_t n_wall = std::uint32_t(ps.n_wall);
-  const std::uint32_t* id = ps.id.data();
   // Half shell: the 13 forward neighbours of each cell plus the cell itself.
   static constexpr int kForward[13][3] = {{1, 0, 0},  {-1, 1, 0}, {0, 1, 0},  {1, 1, 0},  {-1, -1, 1},
                                           {0, -1, 1}, {1, -1, 1}, {-1, 0, 1}, {0, 0, 1},  {1, 0, 1},
@@ -226,37 +225,26 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
                          cell_start_.begin());
     };
     const std::size_t c_begin = t == 0 ? 0 : first_cell(t), c_end = t + 1 == nt ? nc : first_cell(t + 1);
-    auto& tp = thread_pairs_[t];
-    std::size_t n = 0;  // pairs found so far; tp.i, tp.j hold at least n + the next block's candidates
-    auto reserve = [&](std::size_t more) {
-      if (n + more <= tp.i.size()) return;
-      const std::size_t cap = std::max(2 * tp.i.size(), n + more + 1024);
-      tp.i.resize(cap);
-      tp.j.resize(cap);
-    };
-    // Candidates of slot a among cell_slots_[v0, v1), in that order. Every
-    // candidate is written and the count advances only for a pair within rc
-    // (not wall-wall, SPEC §5: bonds only), ordered by id: no branch to
-    // mispredict, where in a gas about half the candidates are kept.
-    auto scan = [&](std::uint32_t a, std::uint32_t v0, std::uint32_t v1) {
-      const double xa = x[a], ya = y[a], za = z[a];
-      const bool wall_a = a < n_wall;
-      const std::uint32_t id_a = id[a];
-      std::uint32_t *oi = tp.i.data(), *oj = tp.j.data();
-      for (std::uint32_t v = v0; v < v1; ++v) {
-        const std::uint32_t b = cell_slots_[v];
-        const double dx = xa - x[b], dy = ya - y[b], dz = za - z[b];
-        const bool keep = !(dx * dx + dy * dy + dz * dz >= rc2) & !(wall_a & (b < n_wall));
-        const bool a_first = id_a < id[b];
-        oi[n] = a_first ? a : b;
-        oj[n] = a_first ? b : a;
-        n += std::size_t(keep);
+    auto& out_i = thread_pairs_[t].i;
+    auto& out_j = thread_pairs_[t].j;
+    out_i.clear();
+    out_j.clear();
+    auto consider = [&](std::uint32_t a, std::uint32_t b) {
+      if (a < n_wall && b < n_wall) return;  // wall-wall: bonds only (SPEC §5)
+      const double dx = x[a] - x[b], dy = y[a] - y[b], dz = z[a] - z[b];
+      if (dx * dx + dy * dy + dz * dz >= rc2) return;
+      if (ps.id[a] < ps.id[b]) {
+        out_i.push_back(a);
+        out_j.push_back(b);
+      } else {
+        out_i.push_back(b);
+        out_j.push_back(a);
       }
     };
     for (std::size_t c = c_begin; c < c_end; ++c) {
       const std::uint32_t b0 = cell_start_[c], b1 = cell_start_[c + 1];
-      reserve(std::size_t(b1 - b0) * (b1 - b0));
-      for (std::uint32_t u = b0; u < b1; ++u) scan(cell_slots_[u], u + 1, b1);
+      for (std::uint32_t u = b0; u < b1; ++u)
+        for (std::uint32_t v = u + 1; v < b1; ++v) consider(cell_slots_[u], cell_slots_[v]);
       for (const auto& o : kForward) {
         const std::int64_t cx = std::int64_t(cell_cx_[c]) + o[0], cy = std::int64_t(cell_cy_[c]) + o[1],
                            cz = std::int64_t(cell_cz_[c]) + o[2];
@@ -270,22 +258,21 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
         }
         if (other == std::numeric_limits<std::uint32_t>::max()) continue;
         const std::uint32_t e0 = cell_start_[other], e1 = cell_start_[other + 1];
-        reserve(std::size_t(b1 - b0) * (e1 - e0));
-        for (std::uint32_t u = b0; u < b1; ++u) scan(cell_slots_[u], e0, e1);
+        for (std::uint32_t u = b0; u < b1; ++u)
+          for (std::uint32_t v = e0; v < e1; ++v) consider(cell_slots_[u], cell_slots_[v]);
       }
     }
-    tp.n = n;
   }
   std::size_t np = 0;
-  for (int t = 0; t < used; ++t) np += thread_pairs_[std::size_t(t)].n;
+  for (int t = 0; t < used; ++t) np += thread_pairs_[std::size_t(t)].i.size();
   pl.i.resize(np);
   pl.j.resize(np);
   std::size_t o = 0;
   for (int t = 0; t < used; ++t) {
     const auto& tp = thread_pairs_[std::size_t(t)];
-    std::copy(tp.i.begin(), tp.i.begin() + std::ptrdiff_t(tp.n), pl.i.begin() + std::ptrdiff_t(o));
-    std::copy(tp.j.begin(), tp.j.begin() + std::ptrdiff_t(tp.n), pl.j.begin() + std::ptrdiff_t(o));
-    o += tp.n;
+    std::copy(tp.i.begin(), tp.i.end(), pl.i.begin() + std::ptrdiff_t(o));
+    std::copy(tp.j.begin(), tp.j.end(), pl.j.begin() + std::ptrdiff_t(o));
+    o += tp.i.size();
   }
 
   for (auto* v : {&pl.dtx, &pl.dty, &pl.dtz, &pl.fx, &pl.fy, &pl.fz, &pl.tx, &pl.ty, &pl.tz}) v->assign(np, 0.0);

@@ -81,8 +81,7 @@ class Neighbours {
   // dense_used_ lists the entries set, to clear them at the next rebuild.
   std::vector<std::uint32_t> dense_, dense_used_;
   struct alignas(64) ThreadPairs {
-    std::vector<std::uint32_t> i, j;  // the first n entries are the thread's pairs
-    std::size_t n = 0;
+    std::vector<std::uint32_t> i, j;
   };
   std::vector<ThreadPairs> thread_pairs_;
   bool use_dense_ = false;
