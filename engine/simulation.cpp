@@ -169,7 +169,14 @@ void Simulation::restore_counters(std::int64_t step, bool first_step, std::int64
   step_ = step;
   first_step_ = first_step;
   grains_alive_ = grains_alive;
-  rebuild_known_ = false;
+  rebuild_known_ = xyz4_valid_ = false;
+}
+
+void Simulation::refresh_xyz4() {
+  const std::size_t na = ps_.n_active();
+  xyz4_.resize(4 * ps_.size());
+  for (std::size_t s = 0; s < na; ++s) kernels::store_xyz4(xyz4_.data() + 4 * s, ps_.x[s], ps_.y[s], ps_.z[s]);
+  xyz4_valid_ = true;
 }
 
 void Simulation::rebuild_incidences() {
@@ -245,6 +252,7 @@ void Simulation::rebuild() {
   if (rigid_jet_ && ps_.n_rigid > 0) release_rigid();
   nb_.rebuild(ps_, pl_, std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_))));
   set_rigid_slack();
+  xyz4_valid_ = false;
   rebuild_pending_ = false;
   split_threads_ = 0;  // plan the thread ranges again for the new lists
 }
@@ -376,6 +384,7 @@ void Simulation::run_step() {
   bool observed = false;
   // Planned at a rebuild; again whenever the lists changed under it (a restore, a test's mutation).
   if (split_threads_ != T || split_slots_.back() != ps_.n_active() || split_pairs_.back() != pl_.size()) plan_splits(T);
+  if (!xyz4_valid_) refresh_xyz4();
 #pragma omp parallel num_threads(T)
   {
     const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
@@ -481,6 +490,7 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
   const double *vx = ps_.vx.data(), *vy = ps_.vy.data(), *vz = ps_.vz.data();
   const double *wx = ps_.wx.data(), *wy = ps_.wy.data(), *wz = ps_.wz.data();
+  const double* xyz4 = xyz4_.data();
   const std::uint32_t *pi = pl_.i.data(), *pj = pl_.j.data();
   const std::uint8_t* live = pl_.live.data();
   std::uint8_t* touch = pl_.touch.data();
@@ -489,14 +499,13 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   bool suspect = false, finite = true;
   auto& tl = sc.touching;
   tl.clear();
-  // Phase A, W candidates at a time (hardware gathers): which touch now;
+  // Phase A, W candidates at a time (packed positions): which touch now;
   // a pair that stopped touching has its history erased (r >= d).
   auto phase_a = [&](auto lanes, std::size_t p) {
     using V = decltype(lanes);
     constexpr std::size_t L = kernels::LanesOf<V>::value;
-    const V dx = kernels::gather<V>(x, pi + p) - kernels::gather<V>(x, pj + p);
-    const V dy = kernels::gather<V>(y, pi + p) - kernels::gather<V>(y, pj + p);
-    const V dz = kernels::gather<V>(z, pi + p) - kernels::gather<V>(z, pj + p);
+    V dx, dy, dz;
+    kernels::pair_deltas<V>(xyz4, pi + p, pj + p, dx, dy, dz);
     const unsigned now = kernels::lane_bits(dx * dx + dy * dy + dz * dz < V(d2)) & kernels::byte_bits<L>(live + p);
     const unsigned was = kernels::byte_bits<L>(touch + p);
     if (now != was)
@@ -706,6 +715,7 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
   const double *xr = ps_.x_ref.data(), *yr = ps_.y_ref.data(), *zr = ps_.z_ref.data();
   const double* slack = ps_.rigid_slack.data();
   const std::uint8_t* alive = ps_.alive.data();
+  double* xyz4 = xyz4_.data();
   const std::size_t n_wall = ps_.n_wall;
   std::int64_t leaving = 0;
   bool moved = false;
@@ -715,10 +725,11 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
     using T = decltype(lanes);
     constexpr std::size_t W = kernels::LanesOf<T>::value;
     constexpr unsigned full = (1u << W) - 1;
+    const T X = kernels::load<T>(x + s), Y = kernels::load<T>(y + s), Z = kernels::load<T>(z + s);
+    kernels::store_xyz4<T>(xyz4 + 4 * s, X, Y, Z);
     const unsigned live = kernels::byte_bits<W>(alive + s);
     if (!live) return;
     const unsigned grain = s >= n_wall ? full : (s + W <= n_wall ? 0u : full & ~((1u << (n_wall - s)) - 1));
-    const T X = kernels::load<T>(x + s), Y = kernels::load<T>(y + s), Z = kernels::load<T>(z + s);
     const unsigned out = kernels::lane_bits((X * X + Y * Y > T(r2_out)) | (Z < T(z_min))) & grain & live;
     leaving += __builtin_popcount(out);
     const unsigned keep = live & ~out;

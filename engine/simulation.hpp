@@ -14,6 +14,7 @@
 #include "engine/target.hpp"
 #include "kernels/bonds.hpp"
 #include "kernels/contact.hpp"
+#include "kernels/simd.hpp"
 
 namespace granjet {
 
@@ -119,7 +120,10 @@ class Simulation {
 
   // Mutable access for tests and checkpoints (invalidates the cached
   // rebuild decision: the next step recomputes it from the state).
-  ParticleStore& particles_mut() { rebuild_known_ = false; return ps_; }
+  ParticleStore& particles_mut() {
+    rebuild_known_ = xyz4_valid_ = false;
+    return ps_;
+  }
   PairList& pairs_mut() { rebuild_known_ = false; return pl_; }
   std::vector<Removal>& removals_mut() { return removals_; }
   /// After a checkpoint was read into particles_mut()/pairs_mut().
@@ -151,6 +155,7 @@ class Simulation {
   void first_step_history(std::size_t begin, std::size_t end);
   void wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const;
   void remove_grains();
+  void refresh_xyz4();
 
   Config cfg_;
   Derived derived_;
@@ -158,6 +163,11 @@ class Simulation {
   kernels::BondParams bp_;
   KernelPath kernel_;
   ParticleStore ps_;
+  // The active slots' positions packed (kernels::store_xyz4) for the touch
+  // test: written by the AB2 pass of every step, refreshed whole after a
+  // rebuild or a mutation.
+  kernels::AlignedVector<double> xyz4_;
+  bool xyz4_valid_ = false;
   PairList pl_;
   Neighbours nb_;
   TargetLayout target_;

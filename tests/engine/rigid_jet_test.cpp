@@ -210,9 +210,10 @@ TEST(RigidJet, InterruptedRunResumesToTheSameDatasets) {
   const auto ref = (dir / "ref.h5").string(), out = (dir / "res.h5").string();
   ASSERT_EQ(run_granjet(jet + "--set output.checkpoint_every=0 --output " + ref), 0);
   const std::string args = jet + "--set output.checkpoint_every=2 --output " + out;
-  const int st = std::system(("timeout --preserve-status -s INT 2 " + std::string(GRANJET_BINARY) + " " + args +
+  // Stopped as by SIGINT after step 3,500 (t = 7, the jet still mostly rigid):
+  // deterministic, however fast the machine (the signal itself: tests/reliability).
+  const int st = std::system(("GRANJET_INTERRUPT_AT_STEP=3500 " + std::string(GRANJET_BINARY) + " " + args +
                               " >/dev/null 2>&1").c_str());
-  if (WEXITSTATUS(st) == 0) GTEST_SKIP() << "the run finished before the signal";
   ASSERT_EQ(WEXITSTATUS(st), 130);
   ASSERT_TRUE(fs::exists(out + ".ckpt"));
   ASSERT_EQ(run_granjet(args), 0);

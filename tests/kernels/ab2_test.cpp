@@ -1,9 +1,11 @@
 // The AB2 kernels (SPEC §4): every SIMD path equals the double path bitwise
 // on random data, at every alignment and remainder; the drift of the rigid
-// jet equals the full update of a force-free grain in free flight.
+// jet equals the full update of a force-free grain in free flight. Also the
+// SIMD shims of the step (kernels/simd.hpp).
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <limits>
 #include <vector>
 
 #include "engine/jet.hpp"
@@ -18,6 +20,8 @@ std::vector<double> random(std::size_t n, std::uint64_t seed, double scale) {
   for (auto& x : v) x = scale * (2.0 * double(g.next() >> 11) * 0x1.0p-53 - 1.0);
   return v;
 }
+
+bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
 
 bool same(const std::vector<double>& a, const std::vector<double>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
@@ -105,24 +109,42 @@ TEST(Ab2, FusedSlotPassEqualsComponentPassesBitwise) {
 #endif
 }
 
-// The SIMD shim the contact pass's touch test uses: gathers by 32-bit
-// index, comparison lanes as bits, byte flags as bits.
+// The SIMD shims the contact pass's touch test uses: packed positions
+// written W slots at a time and read back as pair differences, each lane the
+// scalar difference bit for bit (NaN, infinities and -0 included), comparison
+// lanes as bits, byte flags as bits.
 template <class B>
 void check_shim(const char* arch) {
   constexpr std::size_t W = B::size;
-  const auto base = random(4096, 11, 10.0);
-  std::vector<std::uint32_t> idx(W);
+  constexpr std::size_t n = 256;
+  auto x = random(n, 11, 10.0), y = random(n, 12, 10.0), z = random(n, 13, 1e6);
+  x[3] = std::numeric_limits<double>::quiet_NaN(), y[5] = -0.0, z[7] = std::numeric_limits<double>::infinity();
+  x[W + 1] = -std::numeric_limits<double>::infinity(), y[W + 2] = 5e-324, z[W] = -0.0;
+  AlignedVector<double> packed(4 * n, -1.0), scalar(4 * n, -1.0);
+  for (std::size_t s = 0; s < n; s += W)
+    store_xyz4<B>(packed.data() + 4 * s, B::load_unaligned(x.data() + s), B::load_unaligned(y.data() + s),
+                  B::load_unaligned(z.data() + s));
+  for (std::size_t s = 0; s < n; ++s) store_xyz4<double>(scalar.data() + 4 * s, x[s], y[s], z[s]);
+  for (std::size_t k = 0; k < 4 * n; ++k) EXPECT_TRUE(same_bits(packed[k], scalar[k])) << arch << " entry " << k;
+  std::vector<std::uint32_t> pi(W), pj(W);
   SplitMix64 g(12);
-  for (int rep = 0; rep < 50; ++rep) {
-    for (auto& i : idx) i = std::uint32_t(g.next() % 4096);
-    alignas(64) double out[W];
-    gather<B>(base.data(), idx.data()).store_aligned(out);
+  for (int rep = 0; rep < 200; ++rep) {
+    for (std::size_t l = 0; l < W; ++l) pi[l] = std::uint32_t(g.next() % n), pj[l] = std::uint32_t(g.next() % n);
+    if (rep == 0) pi[0] = 3, pj[W - 1] = 7, pi[W - 1] = 5;  // the special values
+    B dx, dy, dz;
+    pair_deltas<B>(packed.data(), pi.data(), pj.data(), dx, dy, dz);
+    alignas(64) double ox[W], oy[W], oz[W];
+    dx.store_aligned(ox), dy.store_aligned(oy), dz.store_aligned(oz);
     unsigned want = 0;
     for (std::size_t l = 0; l < W; ++l) {
-      EXPECT_EQ(out[l], base[idx[l]]) << arch << " lane " << l;
-      want |= unsigned(out[l] < 0.0) << l;
+      double sx, sy, sz;
+      pair_deltas<double>(scalar.data(), pi.data() + l, pj.data() + l, sx, sy, sz);
+      EXPECT_TRUE(same_bits(ox[l], x[pi[l]] - x[pj[l]]) && same_bits(ox[l], sx)) << arch << " lane " << l;
+      EXPECT_TRUE(same_bits(oy[l], y[pi[l]] - y[pj[l]]) && same_bits(oy[l], sy)) << arch << " lane " << l;
+      EXPECT_TRUE(same_bits(oz[l], z[pi[l]] - z[pj[l]]) && same_bits(oz[l], sz)) << arch << " lane " << l;
+      want |= unsigned(ox[l] < 0.0) << l;
     }
-    EXPECT_EQ(lane_bits(B::load_aligned(out) < B(0.0)), want) << arch;
+    EXPECT_EQ(lane_bits(dx < B(0.0)), want) << arch;
     std::uint8_t bytes[8];
     for (std::size_t l = 0; l < W; ++l) bytes[l] = std::uint8_t((want >> l) & 1u ? 1 + rep % 3 : 0);
     EXPECT_EQ(byte_bits<W>(bytes), want) << arch;
@@ -132,7 +154,7 @@ void check_shim(const char* arch) {
   EXPECT_EQ(byte_bits<W>(zeros), 0u);
 }
 
-TEST(SimdShim, GatherLaneBitsAndByteBits) {
+TEST(SimdShim, PackedPositionsPairDeltasLaneBitsAndByteBits) {
   check_shim<BatchD>("default");
 #if defined(__AVX2__)
   check_shim<xsimd::batch<double, xsimd::avx2>>("avx2");
@@ -140,7 +162,6 @@ TEST(SimdShim, GatherLaneBitsAndByteBits) {
 #if defined(__AVX512F__)
   check_shim<xsimd::batch<double, xsimd::avx512f>>("avx512f");
 #endif
-  EXPECT_EQ(gather<double>(std::vector<double>{1.0, 2.0, 3.0}.data(), std::vector<std::uint32_t>{2}.data()), 3.0);
   EXPECT_EQ(lane_bits(true), 1u);
 }
 
