@@ -57,12 +57,13 @@ void check_blowup(const Simulation& sim, double xi_limit) {
     const double r2 = dx * dx + dy * dy + dz * dz;
     const double vi2 = speed2(i), vj2 = speed2(j);
     // Written so that a NaN anywhere fails the check (every comparison with NaN is false).
-    const bool ok = finite3(pl.fx[p], pl.fy[p], pl.fz[p]) && finite3(pl.tx[p], pl.ty[p], pl.tz[p]) &&
+    const PairList::Force& f = pl.force[p];
+    const bool ok = finite3(f.fx, f.fy, f.fz) && finite3(f.tx, f.ty, f.tz) &&
                     r2 >= r2_min && vi2 <= v2_max && vj2 <= v2_max;
     if (ok) continue;
     const std::string pair = describe(ps, i) + " and " + describe(ps, j);
-    if (!finite3(pl.fx[p], pl.fy[p], pl.fz[p]) || !finite3(pl.tx[p], pl.ty[p], pl.tz[p]))
-      fail(sim, "non-finite contact force " + vec(pl.fx[p], pl.fy[p], pl.fz[p]) + " between " + pair);
+    if (!finite3(f.fx, f.fy, f.fz) || !finite3(f.tx, f.ty, f.tz))
+      fail(sim, "non-finite contact force " + vec(f.fx, f.fy, f.fz) + " between " + pair);
     if (!(r2 >= r2_min))
       fail(sim, "overlap xi = " + fmt(kDiameter - std::sqrt(r2)) + " d exceeds " + fmt(xi_limit) +
                     " d = max(0.3 d, 10 u0 sqrt(m/(2 k_n))) between " + pair);

@@ -275,7 +275,8 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
     o += tp.i.size();
   }
 
-  for (auto* v : {&pl.dtx, &pl.dty, &pl.dtz, &pl.fx, &pl.fy, &pl.fz, &pl.tx, &pl.ty, &pl.tz}) v->assign(np, 0.0);
+  for (auto* v : {&pl.dtx, &pl.dty, &pl.dtz}) v->assign(np, 0.0);
+  pl.force.assign(np, PairList::Force{});
   pl.live.assign(np, 1);
   pl.touch.assign(np, 0);
   pl.touching.clear();

@@ -17,8 +17,12 @@ struct PairList {
   std::vector<double> dtx, dty, dtz;         // tangential history delta_t (SPEC §3)
   std::vector<std::uint8_t> live;            // 0 once a partner has been removed
   std::vector<std::uint8_t> touch;           // r_ij < d at this step
-  std::vector<double> fx, fy, fz;            // force on i at this step (valid where touch)
-  std::vector<double> tx, ty, tz;            // torque on i and on j
+  // Force on i and torque on i and on j at this step (valid where touch), one
+  // cache line per pair: the contact pass writes and the gather reads all six.
+  struct alignas(64) Force {
+    double fx, fy, fz, tx, ty, tz;
+  };
+  std::vector<Force> force;
   std::vector<std::uint32_t> touching;       // touching pair indices, ascending
   // Incidences of each slot, ordered by partner id: the fixed-order gather.
   // Entry = pair index << 1 | (slot is j).

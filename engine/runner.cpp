@@ -466,7 +466,7 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   const auto live = pr.read_int("live"), touch = pr.read_int("touch");
   pl.live.assign(live.begin(), live.end());
   pl.touch.assign(touch.begin(), touch.end());
-  for (auto* v : {&pl.fx, &pl.fy, &pl.fz, &pl.tx, &pl.ty, &pl.tz}) v->assign(pl.i.size(), 0.0);
+  pl.force.assign(pl.i.size(), PairList::Force{});
   pl.touching.clear();
   pl.touching.reserve(pl.i.size());
   for (std::size_t p = 0; p < pl.i.size(); ++p)

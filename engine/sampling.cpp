@@ -11,7 +11,7 @@ SampleView sample_view(const Simulation& sim, SampleBuffers& b) {
   b.i.clear(), b.j.clear(), b.fx.clear(), b.fy.clear(), b.fz.clear();
   for (std::uint32_t p : pl.touching) {
     b.i.push_back(pl.i[p]), b.j.push_back(pl.j[p]);
-    b.fx.push_back(pl.fx[p]), b.fy.push_back(pl.fy[p]), b.fz.push_back(pl.fz[p]);
+    b.fx.push_back(pl.force[p].fx), b.fy.push_back(pl.force[p].fy), b.fz.push_back(pl.force[p].fz);
   }
   SampleView v;
   v.n_slots = ps.size();

@@ -553,8 +553,7 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
       h.x.store_aligned(out[6]), h.y.store_aligned(out[7]), h.z.store_aligned(out[8]);
       for (std::size_t l = 0; l < W; ++l) {
         const std::uint32_t p = tp[k + l];
-        pl_.fx[p] = out[0][l], pl_.fy[p] = out[1][l], pl_.fz[p] = out[2][l];
-        pl_.tx[p] = out[3][l], pl_.ty[p] = out[4][l], pl_.tz[p] = out[5][l];
+        pl_.force[p] = {out[0][l], out[1][l], out[2][l], out[3][l], out[4][l], out[5][l]};
         if (cp_.mu != 0.0) pl_.dtx[p] = out[6][l], pl_.dty[p] = out[7][l], pl_.dtz[p] = out[8][l];
         // Non-finite if any of the six is (or, harmlessly, if the sum overflows).
         finite = finite && std::isfinite(out[0][l] + out[1][l] + out[2][l] + out[3][l] + out[4][l] + out[5][l]);
@@ -568,8 +567,7 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
                                  {wx[i] + wx[j], wy[i] + wy[j], wz[i] + wz[j]}};
     kernels::Vec3<double> h{pl_.dtx[p], pl_.dty[p], pl_.dtz[p]};
     const auto f = kernels::contact_force<double>(cp_, s, h);
-    pl_.fx[p] = f.f.x, pl_.fy[p] = f.f.y, pl_.fz[p] = f.f.z;
-    pl_.tx[p] = f.torque.x, pl_.ty[p] = f.torque.y, pl_.tz[p] = f.torque.z;
+    pl_.force[p] = {f.f.x, f.f.y, f.f.z, f.torque.x, f.torque.y, f.torque.z};
     if (cp_.mu != 0.0) pl_.dtx[p] = h.x, pl_.dty[p] = h.y, pl_.dtz[p] = h.z;
     finite = finite && std::isfinite(f.f.x + f.f.y + f.f.z + f.torque.x + f.torque.y + f.torque.z);
   }
@@ -648,10 +646,10 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
         }
         // x - f is x + (-f) exactly: a sign multiply instead of a branch
         // that mispredicts half the time, bitwise the same.
-        const std::uint32_t p = inc[e] >> 1;
+        const PairList::Force& pf = pl_.force[inc[e] >> 1];
         const double sg = (inc[e] & 1u) ? -1.0 : 1.0;
-        fx += sg * pl_.fx[p], fy += sg * pl_.fy[p], fz += sg * pl_.fz[p];
-        tx += pl_.tx[p], ty += pl_.ty[p], tz += pl_.tz[p];
+        fx += sg * pf.fx, fy += sg * pf.fy, fz += sg * pf.fz;
+        tx += pf.tx, ty += pf.ty, tz += pf.tz;
         any = true;
       }
     }
@@ -784,7 +782,7 @@ void Simulation::remove_grains() {
 double Simulation::target_force_z() const {
   double f = 0;
   for (std::uint32_t p : pl_.touching)
-    if (pl_.j[p] < ps_.n_wall) f -= pl_.fz[p];  // i is the grain: walls have the larger ids
+    if (pl_.j[p] < ps_.n_wall) f -= pl_.force[p].fz;  // i is the grain: walls have the larger ids
   return f;
 }
 

@@ -315,7 +315,7 @@ TEST(StickingContact, ForcesAreTheSameWhateverTheSkin) {
       V3 fp{0, 0, 0};
       for (std::uint32_t p : pl.touching)
         if (ps.id[pl.i[p]] == 0 && ps.id[pl.j[p]] == 1) {
-          fp = {pl.fx[p], pl.fy[p], pl.fz[p]};
+          fp = {pl.force[p].fx, pl.force[p].fy, pl.force[p].fz};
           const double dx = ps.x[pl.i[p]] - ps.x[pl.j[p]], dy = ps.y[pl.i[p]] - ps.y[pl.j[p]],
                        dz = ps.z[pl.i[p]] - ps.z[pl.j[p]];
           const double r = std::sqrt(dx * dx + dy * dy + dz * dz);

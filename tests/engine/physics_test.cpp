@@ -84,7 +84,7 @@ TwoBodyTrace run_two(const Config& cfg, const InitialGrains& g, int max_steps) {
     V3 f{0, 0, 0};
     for (std::uint32_t p : pl.touching) {
       EXPECT_EQ(ps.id[pl.i[p]], 0u) << "pair not canonical";
-      f = {pl.fx[p], pl.fy[p], pl.fz[p]};
+      f = {pl.force[p].fx, pl.force[p].fy, pl.force[p].fz};
     }
     tr.f.push_back(f);
     tr.touch.push_back(!pl.touching.empty());
@@ -408,7 +408,7 @@ BalanceStats check_balance(double mu, int steps) {
       const V3 r = sub(pos(ps, pl.i[q]), pos(ps, pl.j[q]));
       const double rij = norm3(r), xi = 1.0 - rij;
       const V3 n{r[0] / rij, r[1] / rij, r[2] / rij};
-      const V3 f{pl.fx[q], pl.fy[q], pl.fz[q]};
+      const V3 f{pl.force[q].fx, pl.force[q].fy, pl.force[q].fz};
       const double fn = dot3(f, n);
       const V3 ft{f[0] - fn * n[0], f[1] - fn * n[1], f[2] - fn * n[2]};
       const V3 nxft = cross3(n, ft);

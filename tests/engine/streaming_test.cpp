@@ -75,7 +75,7 @@ Dump take_dump(const Simulation& sim) {
   }
   for (std::uint32_t p : pl.touching) {
     const std::uint32_t i = pl.i[p], j = pl.j[p];
-    d.contacts.push_back({ps.id[i], ps.id[j], {pl.fx[p], pl.fy[p], pl.fz[p]},
+    d.contacts.push_back({ps.id[i], ps.id[j], {pl.force[p].fx, pl.force[p].fy, pl.force[p].fz},
                           {0.5 * (ps.x[i] + ps.x[j]), 0.5 * (ps.y[i] + ps.y[j]), 0.5 * (ps.z[i] + ps.z[j])}});
   }
   return d;
