@@ -412,9 +412,9 @@ void Simulation::run_step() {
     bool suspect = false;
     for (std::size_t k = 0; k < nt; ++k) suspect = suspect || scratch_[k].suspect;
     const bool observe = bool(observer_) && (planned || suspect);
-    if (first_step_) first_step_history(na + nr * t / nt, na + nr * (t + 1) / nt);
+    if (first_step_) first_step_history(na + nr * t / nt, na + nr * (t + 1) / nt, store_forces(na + nr * t / nt));
     if (observe) {
-      gather<B>(sb, se, nt);
+      gather<B>(sb, se, nt, store_forces(sb));
 #pragma omp barrier
 #pragma omp master
       {
@@ -428,15 +428,18 @@ void Simulation::run_step() {
         }
       }
 #pragma omp barrier
-      if (!failure) integrate<B>(sc, sb, se, dz_rigid);
+      if (!failure) integrate<B>(sc, sb, se, dz_rigid, store_forces(sb));
     } else {
-      // Gather and AB2 chunk by chunk: the forces are still in L1 when AB2
-      // reads them.
+      // Gather and AB2 chunk by chunk, the forces in a buffer that stays in
+      // L1 (no one reads them after AB2 at a step without an observer).
       constexpr std::size_t kChunk = 256;
+      sc.force.resize(6 * kChunk);
+      double* buf = sc.force.data();
+      const SlotForces f{buf, buf + kChunk, buf + 2 * kChunk, buf + 3 * kChunk, buf + 4 * kChunk, buf + 5 * kChunk};
       for (std::size_t cb = sb; cb < se; cb += kChunk) {
         const std::size_t ce = std::min(se, cb + kChunk);
-        gather<B>(cb, ce, nt);
-        integrate<B>(sc, cb, ce, dz_rigid);
+        gather<B>(cb, ce, nt, f);
+        integrate<B>(sc, cb, ce, dz_rigid, f);
       }
     }
     if (timing) {
@@ -615,11 +618,15 @@ void Simulation::bond_pass(std::size_t begin, std::size_t end) {
 // incidence order), walking only the set bits of the threads' incidence
 // bitsets: the lock-free scatter, O(touching) instead of O(pairs). Wall
 // particles then add their tether and bonds (SPEC §5) in partner order.
+Simulation::SlotForces Simulation::store_forces(std::size_t begin) {
+  return {ps_.fx.data() + begin, ps_.fy.data() + begin, ps_.fz.data() + begin,
+          ps_.tx.data() + begin, ps_.ty.data() + begin, ps_.tz.data() + begin};
+}
+
 template <class B>
-void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
+void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt, const SlotForces& f) {
   if (begin >= end) return;
-  for (auto* a : {&ps_.fx, &ps_.fy, &ps_.fz, &ps_.tx, &ps_.ty, &ps_.tz})
-    std::fill(a->data() + begin, a->data() + end, 0.0);
+  for (double* a : f) std::fill(a, a + (end - begin), 0.0);
   const std::uint32_t* start = pl_.inc_start.data();
   const std::uint32_t* inc = pl_.inc.data();
   const std::uint32_t e0 = start[begin], e1 = start[end];
@@ -627,7 +634,10 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
   double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0;
   bool any = false;
   auto flush = [&]() {
-    if (any) ps_.fx[s] = fx, ps_.fy[s] = fy, ps_.fz[s] = fz, ps_.tx[s] = tx, ps_.ty[s] = ty, ps_.tz[s] = tz;
+    if (any) {
+      const std::size_t k = s - begin;
+      f[0][k] = fx, f[1][k] = fy, f[2][k] = fz, f[3][k] = tx, f[4][k] = ty, f[5][k] = tz;
+    }
     fx = fy = fz = tx = ty = tz = 0;
     any = false;
   };
@@ -661,27 +671,29 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
     using T = decltype(lanes);
     using V = kernels::Vec3<T>;
     using kernels::load;
-    const V f = kernels::tether_force<T>(
+    const V ft = kernels::tether_force<T>(
         bp_,
         V{load<T>(ps_.x.data() + w) - load<T>(wall_x0_.data() + w), load<T>(ps_.y.data() + w) - load<T>(wall_y0_.data() + w),
           load<T>(ps_.z.data() + w) - load<T>(wall_z0_.data() + w)},
         V{load<T>(ps_.vx.data() + w), load<T>(ps_.vy.data() + w), load<T>(ps_.vz.data() + w)});
-    kernels::store<T>(ps_.fx.data() + w, load<T>(ps_.fx.data() + w) + f.x);
-    kernels::store<T>(ps_.fy.data() + w, load<T>(ps_.fy.data() + w) + f.y);
-    kernels::store<T>(ps_.fz.data() + w, load<T>(ps_.fz.data() + w) + f.z);
+    double *gx = f[0] + (w - begin), *gy = f[1] + (w - begin), *gz = f[2] + (w - begin);
+    kernels::store<T>(gx, load<T>(gx) + ft.x);
+    kernels::store<T>(gy, load<T>(gy) + ft.y);
+    kernels::store<T>(gz, load<T>(gz) + ft.z);
   };
   std::size_t w = begin;
   if constexpr (!std::is_same_v<B, double>)
     for (; w + B::size <= we; w += B::size) tether(B(0.0), w);
   for (; w < we; ++w) tether(0.0, w);
   for (w = begin; w < we; ++w) {
-    double gx = ps_.fx[w], gy = ps_.fy[w], gz = ps_.fz[w];
+    const std::size_t k = w - begin;
+    double gx = f[0][k], gy = f[1][k], gz = f[2][k];
     for (std::uint32_t e = wall_bond_start_[w]; e < wall_bond_start_[w + 1]; ++e) {
       const std::uint32_t k = wall_bond_[e] >> 1;
       const double sg = (wall_bond_[e] & 1u) ? -1.0 : 1.0;
       gx += sg * bfx_[k], gy += sg * bfy_[k], gz += sg * bfz_[k];
     }
-    ps_.fx[w] = gx, ps_.fy[w] = gy, ps_.fz[w] = gz;
+    f[0][k] = gx, f[1][k] = gy, f[2][k] = gz;
   }
 }
 
@@ -690,21 +702,25 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt) {
 // rebuild is due (skin/2 in the lab frame; the rigid slack relative to the
 // rigid block).
 template <class B>
-void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid) {
+void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid,
+                           const SlotForces& f) {
   const double dt = derived_.contact.dt;
-  if (first_step_) first_step_history(begin, end);
+  if (first_step_) first_step_history(begin, end, f);
   // Locked walls keep zero spin: their rotation is simply not integrated.
   const std::size_t w_begin = cfg_.target.rotation == Rotation::Locked ? ps_.n_wall : 0;
   const double inv_m = 1.0 / kMass, inv_i = 1.0 / kInertia;
-  const kernels::Ab2Slots fields{ps_.x.data(),        ps_.y.data(),        ps_.z.data(),       ps_.vx.data(),
-                                 ps_.vy.data(),       ps_.vz.data(),       ps_.vx_prev.data(), ps_.vy_prev.data(),
-                                 ps_.vz_prev.data(),  ps_.fx.data(),       ps_.fy.data(),      ps_.fz.data(),
-                                 ps_.ax_prev.data(),  ps_.ay_prev.data(),  ps_.az_prev.data(), ps_.wx.data(),
-                                 ps_.wy.data(),       ps_.wz.data(),       ps_.tx.data(),      ps_.ty.data(),
-                                 ps_.tz.data(),       ps_.alx_prev.data(), ps_.aly_prev.data(), ps_.alz_prev.data()};
-  const std::size_t wb = std::clamp(w_begin, begin, end);
-  if (begin < wb) kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, false, begin, wb);
-  if (wb < end) kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, true, wb, end);
+  // Every field from slot `begin` on, so that index k is slot begin + k (the
+  // forces may be a chunk buffer).
+  auto at = [begin](StaggeredArray& a) { return a.data() + begin; };
+  const kernels::Ab2Slots fields{at(ps_.x),        at(ps_.y),        at(ps_.z),        at(ps_.vx),
+                                 at(ps_.vy),       at(ps_.vz),       at(ps_.vx_prev),  at(ps_.vy_prev),
+                                 at(ps_.vz_prev),  f[0],             f[1],             f[2],
+                                 at(ps_.ax_prev),  at(ps_.ay_prev),  at(ps_.az_prev),  at(ps_.wx),
+                                 at(ps_.wy),       at(ps_.wz),       f[3],             f[4],
+                                 f[5],             at(ps_.alx_prev), at(ps_.aly_prev), at(ps_.alz_prev)};
+  const std::size_t wb = std::clamp(w_begin, begin, end) - begin, n = end - begin;
+  if (0 < wb) kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, false, 0, wb);
+  if (wb < n) kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, true, wb, n);
 
   const double r2_out = derived_.R_out * derived_.R_out, z_min = derived_.z_min;
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();
@@ -755,12 +771,12 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
 
 // Forward Euler on the first step: the n-1 values equal the n values (also
 // over the rigid tail, whose forces are zero).
-void Simulation::first_step_history(std::size_t begin, std::size_t end) {
+void Simulation::first_step_history(std::size_t begin, std::size_t end, const SlotForces& f) {
   for (std::size_t s = begin; s < end; ++s) {
+    const std::size_t k = s - begin;
     ps_.vx_prev[s] = ps_.vx[s], ps_.vy_prev[s] = ps_.vy[s], ps_.vz_prev[s] = ps_.vz[s];
-    ps_.ax_prev[s] = ps_.fx[s] / kMass, ps_.ay_prev[s] = ps_.fy[s] / kMass, ps_.az_prev[s] = ps_.fz[s] / kMass;
-    ps_.alx_prev[s] = ps_.tx[s] / kInertia, ps_.aly_prev[s] = ps_.ty[s] / kInertia,
-    ps_.alz_prev[s] = ps_.tz[s] / kInertia;
+    ps_.ax_prev[s] = f[0][k] / kMass, ps_.ay_prev[s] = f[1][k] / kMass, ps_.az_prev[s] = f[2][k] / kMass;
+    ps_.alx_prev[s] = f[3][k] / kInertia, ps_.aly_prev[s] = f[4][k] / kInertia, ps_.alz_prev[s] = f[5][k] / kInertia;
   }
 }
 

@@ -136,6 +136,7 @@ class Simulation {
   struct alignas(64) ThreadScratch {
     std::vector<std::uint32_t> touching;   // this thread's touching pairs, ascending
     std::vector<std::uint64_t> bits;       // its touching incidences (bit e of inc)
+    kernels::AlignedVector<double> force;  // a chunk's forces and torques (6 x kChunk), in L1
     std::int64_t leaving = 0;              // grains that left the domain this step
     bool moved = false;                    // a rebuild is due
     bool suspect = false;                  // the blow-up pre-check fired in this thread's ranges
@@ -150,9 +151,14 @@ class Simulation {
   template <class B> void run_step();
   template <class T> void contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end);
   template <class T> void bond_pass(std::size_t begin, std::size_t end);
-  template <class B> void gather(std::size_t begin, std::size_t end, std::size_t nt);
-  template <class B> void integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid);
-  void first_step_history(std::size_t begin, std::size_t end);
+  // Forces and torques of the slots [begin, end): f[k][s - begin] for fx, fy,
+  // fz, tx, ty, tz; ps_'s own fields or a chunk buffer.
+  using SlotForces = std::array<double*, 6>;
+  SlotForces store_forces(std::size_t begin);
+  template <class B> void gather(std::size_t begin, std::size_t end, std::size_t nt, const SlotForces& f);
+  template <class B>
+  void integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid, const SlotForces& f);
+  void first_step_history(std::size_t begin, std::size_t end, const SlotForces& f);
   void wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const;
   void remove_grains();
   void refresh_xyz4();
