@@ -181,6 +181,7 @@ void Simulation::refresh_xyz4() {
 
 void Simulation::rebuild_incidences() {
   nb_.build_incidences(ps_, pl_);
+  ++pairs_epoch_;
   rebuild_known_ = false;
 }
 
@@ -253,6 +254,7 @@ void Simulation::rebuild() {
   nb_.rebuild(ps_, pl_, std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_))));
   set_rigid_slack();
   xyz4_valid_ = false;
+  ++pairs_epoch_;
   rebuild_pending_ = false;
   split_threads_ = 0;  // plan the thread ranges again for the new lists
 }
@@ -370,10 +372,10 @@ void Simulation::run_step() {
   for (auto& sc : scratch_) {
     sc.bits.resize(words);
     sc.leaving = 0;
+    sc.leaving_slots.clear();
     sc.moved = false;
     sc.suspect = false;
   }
-  for (auto& sc : scratch_) sc.touching.clear();
   std::exception_ptr failure;
   const bool planned = observer_ && (!observe_when_ || observe_when_(global_step()));
   // The rigid block's drift since the rebuild after this step (its z are
@@ -501,6 +503,17 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   const double r2_min = blowup_r2_min_, v2_max = blowup_v2_max_;
   bool suspect = false, finite = true;
   auto& tl = sc.touching;
+  // This thread's incidence bits are those of its last touching list: clear
+  // just their words (a whole-array clear would also take every line the
+  // other threads read from this array away from them, at every step).
+  std::uint64_t* bits = sc.bits.data();
+  const std::uint32_t *ei = pl_.inc_of_i.data(), *ej = pl_.inc_of_j.data();
+  if (sc.bits_epoch != pairs_epoch_) {
+    std::fill(sc.bits.begin(), sc.bits.end(), 0);
+    sc.bits_epoch = pairs_epoch_;
+  } else {
+    for (const std::uint32_t p : tl) bits[ei[p] >> 6] = 0, bits[ej[p] >> 6] = 0;
+  }
   tl.clear();
   // Phase A, W candidates at a time (packed positions): which touch now;
   // a pair that stopped touching has its history erased (r >= d).
@@ -575,9 +588,6 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
     finite = finite && std::isfinite(f.f.x + f.f.y + f.f.z + f.torque.x + f.torque.y + f.torque.z);
   }
   sc.suspect = suspect || !finite;
-  std::uint64_t* bits = sc.bits.data();
-  std::fill(sc.bits.begin(), sc.bits.end(), 0);
-  const std::uint32_t *ei = pl_.inc_of_i.data(), *ej = pl_.inc_of_j.data();
   for (std::size_t q = 0; q < nc; ++q) {
     const std::uint32_t p = tp[q];
     bits[ei[p] >> 6] |= std::uint64_t(1) << (ei[p] & 63);
@@ -746,6 +756,7 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
     const unsigned grain = s >= n_wall ? full : (s + W <= n_wall ? 0u : full & ~((1u << (n_wall - s)) - 1));
     const unsigned out = kernels::lane_bits((X * X + Y * Y > T(r2_out)) | (Z < T(z_min))) & grain & live;
     leaving += __builtin_popcount(out);
+    for (unsigned m = out; m; m &= m - 1) sc.leaving_slots.push_back(std::uint32_t(s + unsigned(__builtin_ctz(m))));
     const unsigned keep = live & ~out;
     const T dx = X - kernels::load<T>(xr + s), dy = Y - kernels::load<T>(yr + s), dz = Z - kernels::load<T>(zr + s);
     unsigned mv = kernels::lane_bits(dx * dx + dy * dy + dz * dz > T(lim2));
@@ -781,13 +792,15 @@ void Simulation::first_step_history(std::size_t begin, std::size_t end, const Sl
 }
 
 // SPEC §7: out of the cylinder r < R_out or below z_min, recorded at t(n+1).
+// The slots are those the AB2 pass found leaving (its test is this one), in
+// ascending slot order: no pass over every slot on one thread.
 void Simulation::remove_grains() {
-  const double r2 = derived_.R_out * derived_.R_out, z_min = derived_.z_min;
-  const std::size_t b = ps_.n_wall, n = ps_.n_active();
+  leaving_.clear();
+  for (const auto& sc : scratch_) leaving_.insert(leaving_.end(), sc.leaving_slots.begin(), sc.leaving_slots.end());
+  std::sort(leaving_.begin(), leaving_.end());
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
   const double t = derived_.t_start + double(step_ + 1) * derived_.contact.dt;
-  for (std::size_t s = b; s < n; ++s) {
-    if (!(ps_.alive[s] && (x[s] * x[s] + y[s] * y[s] > r2 || z[s] < z_min))) continue;
+  for (const std::uint32_t s : leaving_) {
     ps_.alive[s] = 0;
     removals_.push_back({t, ps_.id[s], {x[s], y[s], z[s]}, {ps_.vx[s], ps_.vy[s], ps_.vz[s]}});
     for (std::uint32_t e = pl_.inc_start[s]; e < pl_.inc_start[s + 1]; ++e) pl_.live[pl_.inc[e] >> 1] = 0;

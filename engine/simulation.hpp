@@ -124,7 +124,11 @@ class Simulation {
     rebuild_known_ = xyz4_valid_ = false;
     return ps_;
   }
-  PairList& pairs_mut() { rebuild_known_ = false; return pl_; }
+  PairList& pairs_mut() {
+    rebuild_known_ = false;
+    ++pairs_epoch_;
+    return pl_;
+  }
   std::vector<Removal>& removals_mut() { return removals_; }
   /// After a checkpoint was read into particles_mut()/pairs_mut().
   void restore_counters(std::int64_t step, bool first_step, std::int64_t grains_alive);
@@ -136,6 +140,8 @@ class Simulation {
   struct alignas(64) ThreadScratch {
     std::vector<std::uint32_t> touching;   // this thread's touching pairs, ascending
     std::vector<std::uint64_t> bits;       // its touching incidences (bit e of inc)
+    std::int64_t bits_epoch = -1;          // the pair list the bits and `touching` belong to
+    std::vector<std::uint32_t> leaving_slots;  // the grains that left the domain this step
     kernels::AlignedVector<double> force;  // a chunk's forces and torques (6 x kChunk), in L1
     std::int64_t leaving = 0;              // grains that left the domain this step
     bool moved = false;                    // a rebuild is due
@@ -180,6 +186,7 @@ class Simulation {
   std::vector<std::array<double, 3>> wall_r0_;
   std::vector<double> wall_x0_, wall_y0_, wall_z0_;  // the same sites in SoA, for the SIMD tether
   std::vector<Removal> removals_;
+  std::vector<std::uint32_t> leaving_;  // remove_grains: this step's leaving slots
   std::vector<ThreadScratch> scratch_;
   bool phase_timing_ = false;
   std::vector<PhaseTimes> phases_;
@@ -199,6 +206,7 @@ class Simulation {
   std::size_t threads_in_step_ = 1;
   std::size_t min_slots_per_thread_ = 2500;
   bool first_step_ = true;
+  std::int64_t pairs_epoch_ = 0;    // changes whenever pl_ may have changed its layout
   bool rigid_jet_ = false;          // run.rigid_jet with a built jet
   bool rebuild_pending_ = false;    // decided at the end of the previous step
   bool rebuild_known_ = false;      // false: decide from the state (after a restore or mutation)
