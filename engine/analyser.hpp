@@ -7,6 +7,7 @@
 
 #include "engine/config.hpp"
 #include "engine/io_hdf5.hpp"
+#include "engine/kernel_path.hpp"
 
 namespace granjet {
 
@@ -62,13 +63,18 @@ class Analyser {
   int block_of(double t) const;
   /// Adds one sample taken at time t (ignored outside the window).
   void sample(double t, const SampleView& view);
+  /// The SIMD path of the per-point arithmetic (default: the best this build
+  /// has); every path gives the same sums bit for bit.
+  void set_kernel(KernelPath k) { kernel_ = k; }
   const RawSums& raw() const { return raw_; }
   RawSums& raw() { return raw_; }
   std::int64_t samples() const;
 
  private:
+  template <class T> void sample_lanes(int block, const SampleView& view);
   AnalysisSetup setup_;
   RawSums raw_;
+  KernelPath kernel_ = available_kernel_paths().front();
 };
 
 }  // namespace granjet

@@ -707,6 +707,7 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
 
   Simulation sim(cfg, der, initial ? &*initial : nullptr);
   Analyser an(analysis_setup(cfg, der));
+  an.set_kernel(sim.kernel());  // run.kernel for the analyser's lanes too
   Accumulators acc;
   if (resume) {
     read_checkpoint(ckpt, sim, acc, an);

@@ -9,6 +9,7 @@
 
 #include "engine/config.hpp"
 #include "engine/derived.hpp"
+#include "engine/kernel_path.hpp"
 #include "engine/neighbours.hpp"
 #include "engine/particles.hpp"
 #include "engine/target.hpp"
@@ -31,13 +32,6 @@ struct Removal {
   std::uint32_t id;
   std::array<double, 3> x, v;
 };
-
-enum class KernelPath { Scalar, Avx2, Avx512 };
-/// The kernel paths this build was compiled with, best first.
-std::vector<KernelPath> available_kernel_paths();
-const char* kernel_path_name(KernelPath k);
-/// Resolves run.kernel; throws BadInput naming run.kernel if unavailable.
-KernelPath resolve_kernel(KernelChoice choice);
 
 class Simulation {
  public:

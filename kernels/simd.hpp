@@ -28,6 +28,8 @@ template <class T> using Mask = typename MaskOf<T>::type;
 // both paths, so lanes equal the scalar result bit for bit.
 inline double sqrt_(double x) { return std::sqrt(x); }
 template <class A> xsimd::batch<double, A> sqrt_(const xsimd::batch<double, A>& x) { return xsimd::sqrt(x); }
+inline double floor_(double x) { return std::floor(x); }
+template <class A> xsimd::batch<double, A> floor_(const xsimd::batch<double, A>& x) { return xsimd::floor(x); }
 inline double abs_(double x) { return std::fabs(x); }
 template <class A> xsimd::batch<double, A> abs_(const xsimd::batch<double, A>& x) { return xsimd::abs(x); }
 

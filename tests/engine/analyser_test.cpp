@@ -6,7 +6,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <numbers>
+#include <numeric>
 #include <random>
 
 #include "engine/rheology.hpp"
@@ -396,6 +398,60 @@ TEST(Analyser, PoolingTwoRunsEqualsOneRunWithBothSampleSets) {
   const Profiles pa = derive_profiles(su, {a.raw()}), pb = derive_profiles(su, {b.raw()});
   for (int k = 0; k < su.bins; ++k)
     EXPECT_NEAR(pooled.P.err[k], std::abs(pa.P.value[k] - pb.P.value[k]) / 2, 1e-12 * std::abs(pa.P.value[k]));
+}
+
+}  // namespace
+}  // namespace granjet
+
+namespace granjet {
+namespace {
+
+// Every kernel path of the analyser (run.kernel) sums the same numbers in the
+// same order: bitwise equal raw sums on a random scene that has grains on the
+// axis, on bin edges, out of the layer, walls and removed grains, with
+// both contact binnings and lane remainders.
+TEST(Analyser, KernelPathsGiveBitwiseEqualSums) {
+  std::mt19937_64 g(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (const auto binning : {ContactBinning::ContactPoint, ContactBinning::GrainCentre}) {
+    AnalysisSetup su;
+    su.binning = binning;
+    su.window_start = 0, su.window_end = 10;
+    Scene s;
+    for (int k = 0; k < 203; ++k) {
+      double px = 8.0 * u(g), py = 8.0 * u(g), pz = 3.0 + 3.5 * u(g);
+      if (k % 17 == 0) px = py = 0.0;                      // on the axis
+      if (k % 13 == 0) px = su.dr * double(k % 5), py = 0;  // on a bin edge
+      s.add(px, py, pz, u(g), u(g), u(g), k % 11 != 0);    // some walls / removed
+    }
+    for (int c = 0; c < 301; ++c)
+      s.contact(std::uint32_t(g() % 203), std::uint32_t(g() % 203), 10 * u(g), 10 * u(g), 10 * u(g));
+    std::vector<RawSums> sums;
+    for (const KernelPath k : available_kernel_paths()) {
+      Analyser an(su);
+      an.set_kernel(k);
+      an.sample(0.5, s.view());
+      an.sample(5.5, s.rotated(0.3).view());
+      sums.push_back(an.raw());
+    }
+    ASSERT_GE(sums.size(), 1u);
+    double total = 0;
+    for (const auto& m : sums[0].M) total += std::accumulate(m.count.begin(), m.count.end(), 0.0);
+    EXPECT_GT(total, 50.0) << "the scene must put grains in the bins";
+    auto bits = [](const std::vector<double>& a) {
+      std::vector<std::uint64_t> b(a.size());
+      std::memcpy(b.data(), a.data(), a.size() * sizeof(double));
+      return b;
+    };
+    for (std::size_t k = 1; k < sums.size(); ++k)
+      for (std::size_t blk = 0; blk < sums[0].M.size(); ++blk)
+        for (auto mesh : {&RawSums::M, &RawSums::H, &RawSums::S}) {
+          const MeshSums &a = (sums[0].*mesh)[blk], &b = (sums[k].*mesh)[blk];
+          for (auto f : {&MeshSums::count, &MeshSums::sum_rho, &MeshSums::sum_z, &MeshSums::sum_mv,
+                         &MeshSums::sum_mvv, &MeshSums::sum_fr})
+            EXPECT_EQ(bits(a.*f), bits(b.*f)) << kernel_path_name(available_kernel_paths()[k]) << " block " << blk;
+        }
+  }
 }
 
 }  // namespace
