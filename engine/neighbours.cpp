@@ -63,7 +63,7 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
     hist_vals_[3 * h + 2] = pl.dtz[p];
   }
 
-  sort_and_bin(ps);
+  sort_and_bin(ps, threads);
   build_pairs(ps, pl, threads);
 
   const std::int64_t np = std::int64_t(pl.size());
@@ -97,7 +97,7 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
   ++rebuilds_;
 }
 
-void Neighbours::sort_and_bin(ParticleStore& ps) {
+void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
   const double cell = d_ + skin_;
   const std::size_t n = ps.n_active();
   double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
@@ -141,7 +141,7 @@ void Neighbours::sort_and_bin(ParticleStore& ps) {
     order_.push_back(it.slot - std::uint32_t(ps.n_wall));
     it.slot = std::uint32_t(ps.n_wall + order_.size() - 1);
   }
-  ps.permute_grains(order_, ps.n_rigid);
+  ps.permute_grains(order_, ps.n_rigid, threads);
 
   // Cells = runs of equal keys.
   cell_slots_.resize(items_.size());
@@ -280,48 +280,80 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
   pl.live.assign(np, 1);
   pl.touch.assign(np, 0);
   pl.touching.clear();
-  build_incidences(ps, pl);
+  build_incidences(ps, pl, threads);
 }
 
-void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl) {
-  // Incidence CSR, each slot's entries ordered by partner id.
+void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl, int threads) {
+  // Incidence CSR, each slot's entries ordered by partner id. Thread t counts
+  // and fills the entries of its own pair range (a cursor per slot and
+  // thread); the order within a slot is then the partner ids' whatever the
+  // fill order, since a slot's partners are distinct.
   const std::size_t n = ps.size(), np = pl.size();
+  const int T = np >= 4096 ? std::max(1, threads) : 1;
   pl.inc_start.assign(n + 1, 0);
-  for (std::size_t p = 0; p < np; ++p) {
-    ++pl.inc_start[pl.i[p] + 1];
-    ++pl.inc_start[pl.j[p] + 1];
-  }
-  for (std::size_t s = 0; s < n; ++s) pl.inc_start[s + 1] += pl.inc_start[s];
+  inc_cursor_.assign(std::size_t(T) * n, 0);
   pl.inc.resize(2 * np);
-  order_.assign(pl.inc_start.begin(), pl.inc_start.end() - 1);  // fill cursors
-  // Each entry keyed by its partner's id in the high half, so that the sort
-  // below compares keys in hand (partners of a slot are distinct).
   inc_keys_.resize(2 * np);
-  const std::uint32_t* id = ps.id.data();
-  for (std::size_t p = 0; p < np; ++p) {
-    const std::uint32_t i = pl.i[p], j = pl.j[p];
-    inc_keys_[order_[i]++] = std::uint64_t(id[j]) << 32 | std::uint32_t(p) << 1;
-    inc_keys_[order_[j]++] = std::uint64_t(id[i]) << 32 | (std::uint32_t(p) << 1 | 1u);
-  }
   pl.inc_of_i.resize(np);
   pl.inc_of_j.resize(np);
-  for (std::size_t s = 0; s < n; ++s) {
-    std::uint64_t* b = inc_keys_.data() + pl.inc_start[s];
-    std::uint64_t* e = inc_keys_.data() + pl.inc_start[s + 1];
-    for (std::uint64_t* a = b + 1; a < e; ++a) {  // insertion sort: a handful of entries
-      const std::uint64_t v = *a;
-      std::uint64_t* c = a;
-      while (c > b && c[-1] > v) {
-        *c = c[-1];
-        --c;
+  const std::uint32_t* id = ps.id.data();
+#pragma omp parallel num_threads(T) if (T > 1)
+  {
+    const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
+    const std::size_t p0 = np * t / nt, p1 = np * (t + 1) / nt;
+    std::uint32_t* cur = inc_cursor_.data() + t * n;
+    for (std::size_t p = p0; p < p1; ++p) ++cur[pl.i[p]], ++cur[pl.j[p]];
+#pragma omp barrier
+#pragma omp single
+    {
+      // inc_start, and each thread's first entry of each slot: after the
+      // entries of the threads before it.
+      std::uint32_t e = 0;
+      for (std::size_t s = 0; s < n; ++s) {
+        pl.inc_start[s] = e;
+        for (std::size_t k = 0; k < nt; ++k) {
+          const std::uint32_t c = inc_cursor_[k * n + s];
+          inc_cursor_[k * n + s] = e;
+          e += c;
+        }
       }
-      *c = v;
+      pl.inc_start[n] = e;
     }
-  }
-  for (std::size_t e = 0; e < 2 * np; ++e) {
-    const std::uint32_t v = std::uint32_t(inc_keys_[e]);
-    pl.inc[e] = v;
-    ((v & 1u) ? pl.inc_of_j : pl.inc_of_i)[v >> 1] = std::uint32_t(e);
+    // Each entry keyed by its partner's id in the high half, so that the sort
+    // below compares keys in hand.
+    for (std::size_t p = p0; p < p1; ++p) {
+      const std::uint32_t i = pl.i[p], j = pl.j[p];
+      inc_keys_[cur[i]++] = std::uint64_t(id[j]) << 32 | std::uint32_t(p) << 1;
+      inc_keys_[cur[j]++] = std::uint64_t(id[i]) << 32 | (std::uint32_t(p) << 1 | 1u);
+    }
+#pragma omp barrier
+    // Slots split by entries: their sorts and the scatter of their entries.
+    auto first_slot = [&](std::size_t k) {
+      if (k == 0) return std::size_t(0);
+      if (k == nt) return n;
+      const std::uint32_t target = std::uint32_t(std::uint64_t(2 * np) * k / nt);
+      return std::size_t(std::upper_bound(pl.inc_start.begin(), pl.inc_start.begin() + std::ptrdiff_t(n), target) -
+                         pl.inc_start.begin()) - 1;
+    };
+    const std::size_t s0 = first_slot(t), s1 = first_slot(t + 1);
+    for (std::size_t s = s0; s < s1; ++s) {
+      std::uint64_t* b = inc_keys_.data() + pl.inc_start[s];
+      std::uint64_t* e = inc_keys_.data() + pl.inc_start[s + 1];
+      for (std::uint64_t* a = b + 1; a < e; ++a) {  // insertion sort: a handful of entries
+        const std::uint64_t v = *a;
+        std::uint64_t* c = a;
+        while (c > b && c[-1] > v) {
+          *c = c[-1];
+          --c;
+        }
+        *c = v;
+      }
+    }
+    for (std::size_t e = pl.inc_start[s0]; e < pl.inc_start[s1]; ++e) {
+      const std::uint32_t v = std::uint32_t(inc_keys_[e]);
+      pl.inc[e] = v;
+      ((v & 1u) ? pl.inc_of_j : pl.inc_of_i)[v >> 1] = std::uint32_t(e);
+    }
   }
 }
 

@@ -49,7 +49,7 @@ class Neighbours {
   void rebuild(ParticleStore& ps, PairList& pl, int threads = 1);
 
   /// The incidence lists of pl over the slots of ps (also after a restore).
-  void build_incidences(const ParticleStore& ps, PairList& pl);
+  void build_incidences(const ParticleStore& ps, PairList& pl, int threads = 1);
 
   /// True when any live particle of the active slots moved more than skin/2
   /// since the last rebuild (a serial reference; the step fuses it into AB2).
@@ -60,7 +60,7 @@ class Neighbours {
   double skin() const { return skin_; }
 
  private:
-  void sort_and_bin(ParticleStore& ps);
+  void sort_and_bin(ParticleStore& ps, int threads);
   void build_pairs(const ParticleStore& ps, PairList& pl, int threads);
   std::uint32_t find_cell(std::uint64_t key) const;
 
@@ -75,6 +75,7 @@ class Neighbours {
   std::vector<Item> items_;
   std::vector<std::uint32_t> order_;
   std::vector<std::uint64_t> inc_keys_;  // build_incidences: partner id << 32 | entry
+  std::vector<std::uint32_t> inc_cursor_;  // build_incidences: per thread and slot
   std::vector<std::uint32_t> cell_slots_, cell_start_;
   std::vector<std::uint64_t> cell_key_;
   std::vector<std::uint32_t> cell_cx_, cell_cy_, cell_cz_;

@@ -3,6 +3,8 @@
 
 #include <algorithm>
 
+#include <omp.h>
+
 namespace granjet {
 
 void StaggeredArray::resize(std::size_t n) {
@@ -30,17 +32,25 @@ void ParticleStore::resize(std::size_t n) {
   alive.resize(n, 1);
 }
 
-void ParticleStore::permute_grains(std::span<const std::uint32_t> order, std::size_t tail) {
+void ParticleStore::permute_grains(std::span<const std::uint32_t> order, std::size_t tail, int threads) {
   // Scratch buffers keep their capacity, so a rebuild allocates nothing once warm.
   const std::size_t m = order.size(), tail_from = size() - tail;
-  scratch_.resize(m);
-  for_each_double_field([&](StaggeredArray& a) {
+  std::vector<StaggeredArray*> fields;
+  for_each_double_field([&](StaggeredArray& a) { fields.push_back(&a); });
+  threads = std::max(1, threads);
+  if (scratch_.size() < std::size_t(threads)) scratch_.resize(std::size_t(threads));
+  const std::int64_t nf = std::int64_t(fields.size());
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  for (std::int64_t f = 0; f < nf; ++f) {
+    std::vector<double>& scratch = scratch_[std::size_t(omp_get_thread_num())];
+    scratch.resize(m);
+    StaggeredArray& a = *fields[std::size_t(f)];
     double* g = a.data() + n_wall;
-    for (std::size_t k = 0; k < m; ++k) scratch_[k] = g[order[k]];
-    for (std::size_t k = 0; k < m; ++k) g[k] = scratch_[k];
+    for (std::size_t k = 0; k < m; ++k) scratch[k] = g[order[k]];
+    std::copy(scratch.begin(), scratch.end(), g);
     if (n_wall + m != tail_from) std::copy(a.data() + tail_from, a.data() + tail_from + tail, g + m);
     a.resize(n_wall + m + tail);
-  });
+  }
   scratch_id_.resize(m);
   scratch_alive_.resize(m);
   for (std::size_t k = 0; k < m; ++k) {

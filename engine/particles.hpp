@@ -70,10 +70,11 @@ struct ParticleStore {
   /// Applies a permutation of grain slots: new slot n_wall + k takes old
   /// slot n_wall + order[k]; order may be shorter than n_grain_slots()
   /// (compaction). The last `tail` slots are kept, in order, after them.
-  void permute_grains(std::span<const std::uint32_t> order, std::size_t tail = 0);
+  /// `threads` > 1 permutes that many fields at once (OpenMP).
+  void permute_grains(std::span<const std::uint32_t> order, std::size_t tail = 0, int threads = 1);
 
  private:
-  std::vector<double> scratch_;
+  std::vector<std::vector<double>> scratch_;  // one per thread
   std::vector<std::uint32_t> scratch_id_;
   std::vector<std::uint8_t> scratch_alive_;
 };
