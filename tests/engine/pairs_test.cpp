@@ -228,6 +228,38 @@ TEST(PairList, RebuildCarriesEveryFieldWithItsId) {
   });
 }
 
+// The rebuild on 2 threads (parallel search, permutation of the fields and
+// incidence lists) gives the 1-thread rebuild's store and lists exactly,
+// on a list long enough (>= 4,096 pairs) for the threaded incidence build.
+TEST(PairList, TwoThreadRebuildEqualsOneThreadRebuild) {
+  ParticleStore a = make_store(build_target(3.0).r0, random_grains(4000, 13.0, 21), 22);
+  int f = 0;
+  a.for_each_double_field([&](StaggeredArray& arr) {
+    if (f++ >= 3)
+      for (std::size_t s = 0; s < a.size(); ++s) arr[s] = 1000.0 * f + a.id[s] + 0.25;
+  });
+  ParticleStore b = a;
+  PairList pa, pb;
+  Neighbours na(1.0, 0.3), nb(1.0, 0.3);
+  na.rebuild(a, pa, 1);
+  nb.rebuild(b, pb, 2);
+  ASSERT_GE(pb.size(), 4096u) << "too few pairs for the threaded incidence build";
+  expect_valid_pair_list(b, pb, 0.3, "two threads");
+  EXPECT_EQ(a.id, b.id);
+  std::vector<const StaggeredArray*> fa, fb;
+  a.for_each_double_field([&](StaggeredArray& arr) { fa.push_back(&arr); });
+  b.for_each_double_field([&](StaggeredArray& arr) { fb.push_back(&arr); });
+  for (std::size_t k = 0; k < fa.size(); ++k)
+    for (std::size_t s = 0; s < a.size(); ++s)
+      ASSERT_EQ((*fa[k])[s], (*fb[k])[s]) << ParticleStore::double_field_names()[k] << " slot " << s;
+  EXPECT_EQ(pa.i, pb.i);
+  EXPECT_EQ(pa.j, pb.j);
+  EXPECT_EQ(pa.inc_start, pb.inc_start);
+  EXPECT_EQ(pa.inc, pb.inc);
+  EXPECT_EQ(pa.inc_of_i, pb.inc_of_i);
+  EXPECT_EQ(pa.inc_of_j, pb.inc_of_j);
+}
+
 /// Fake history of pair (a, b), never zero.
 V3 history_of(std::uint32_t a, std::uint32_t b) { return {1e-3 * a + 1e-6, -1e-3 * b, 1e-7 * (a + b) + 1e-9}; }
 
