@@ -2,6 +2,7 @@
 #include "engine/particles.hpp"
 
 #include <algorithm>
+#include <array>
 
 #include <omp.h>
 
@@ -35,11 +36,12 @@ void ParticleStore::resize(std::size_t n) {
 void ParticleStore::permute_grains(std::span<const std::uint32_t> order, std::size_t tail, int threads) {
   // Scratch buffers keep their capacity, so a rebuild allocates nothing once warm.
   const std::size_t m = order.size(), tail_from = size() - tail;
-  std::vector<StaggeredArray*> fields;
-  for_each_double_field([&](StaggeredArray& a) { fields.push_back(&a); });
+  std::array<StaggeredArray*, 32> fields{};  // no allocation in a rebuild
+  std::size_t n_fields = 0;
+  for_each_double_field([&](StaggeredArray& a) { fields.at(n_fields++) = &a; });
   threads = std::max(1, threads);
   if (scratch_.size() < std::size_t(threads)) scratch_.resize(std::size_t(threads));
-  const std::int64_t nf = std::int64_t(fields.size());
+  const std::int64_t nf = std::int64_t(n_fields);
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (std::int64_t f = 0; f < nf; ++f) {
     std::vector<double>& scratch = scratch_[std::size_t(omp_get_thread_num())];
