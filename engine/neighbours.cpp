@@ -10,6 +10,7 @@
 
 #include "engine/errors.hpp"
 #include "kernels/morton.hpp"
+#include "kernels/pair_search.hpp"
 
 namespace granjet {
 namespace {
@@ -143,15 +144,21 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
   }
   ps.permute_grains(order_, ps.n_rigid, threads);
 
-  // Cells = runs of equal keys.
+  // Cells = runs of equal keys; the items' positions and ids packed in cell
+  // order for the search (kernels/pair_search.hpp).
   cell_slots_.resize(items_.size());
+  item_x_.resize(items_.size()), item_y_.resize(items_.size()), item_z_.resize(items_.size());
+  item_id_.resize(items_.size());
   cell_start_.clear();
   cell_key_.clear();
   cell_cx_.clear();
   cell_cy_.clear();
   cell_cz_.clear();
   for (std::size_t k = 0; k < items_.size(); ++k) {
-    cell_slots_[k] = items_[k].slot;
+    const std::uint32_t slot = items_[k].slot;
+    cell_slots_[k] = slot;
+    item_x_[k] = ps.x[slot], item_y_[k] = ps.y[slot], item_z_[k] = ps.z[slot];
+    item_id_[k] = items_[k].id;
     if (k == 0 || items_[k].key != items_[k - 1].key) {
       cell_start_.push_back(std::uint32_t(k));
       cell_key_.push_back(items_[k].key);
@@ -163,19 +170,24 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
   }
   cell_start_.push_back(std::uint32_t(items_.size()));
   n_cells_ = std::int64_t(cell_key_.size());
+  // Cell c + 1's items are [cell_range_[c + 1], cell_range_[c + 2]); 0 is an
+  // empty cell, so that a lookup of an empty position needs no branch.
+  cell_range_.resize(cell_start_.size() + 1);
+  cell_range_[0] = 0;
+  std::copy(cell_start_.begin(), cell_start_.end(), cell_range_.begin() + 1);
 
   // Dense lookup when the grid has at most kDenseCells positions (a few MB),
   // else the hash of occupied cells.
   constexpr std::uint64_t kDenseCells = std::uint64_t(1) << 21;
-  for (const std::uint32_t u : dense_used_) dense_[u] = std::numeric_limits<std::uint32_t>::max();
+  for (const std::uint32_t u : dense_used_) dense_[u] = 0;
   dense_used_.clear();
   const std::uint64_t positions = std::uint64_t(dims_[0]) * dims_[1] * dims_[2];
   use_dense_ = positions <= kDenseCells;
   if (use_dense_) {
-    if (dense_.size() < positions) dense_.resize(positions, std::numeric_limits<std::uint32_t>::max());
+    if (dense_.size() < positions) dense_.resize(positions, 0);
     for (std::size_t c = 0; c < cell_key_.size(); ++c) {
       const std::uint32_t u = (cell_cz_[c] * dims_[1] + cell_cy_[c]) * dims_[0] + cell_cx_[c];
-      dense_[u] = std::uint32_t(c);
+      dense_[u] = std::uint32_t(c) + 1;
       dense_used_.push_back(u);
     }
     return;
@@ -203,7 +215,6 @@ std::uint32_t Neighbours::find_cell(std::uint64_t key) const {
 
 void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads) {
   const double rc = d_ + skin_, rc2 = rc * rc;
-  const double *x = ps.x.data(), *y = ps.y.data(), *z = ps.z.data();
   const std::uint32_t n_wall = std::uint32_t(ps.n_wall);
   // Half shell: the 13 forward neighbours of each cell plus the cell itself.
   static constexpr int kForward[13][3] = {{1, 0, 0},  {-1, 1, 0}, {0, 1, 0},  {1, 1, 0},  {-1, -1, 1},
@@ -211,6 +222,7 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
                                           {-1, 1, 1}, {0, 1, 1},  {1, 1, 1}};
   const std::size_t nc = cell_key_.size();
   if (thread_pairs_.size() < std::size_t(threads)) thread_pairs_.resize(std::size_t(threads));
+  const kernels::SearchItems items{item_x_.data(), item_y_.data(), item_z_.data(), cell_slots_.data(), item_id_.data()};
   // Cells split into ranges of about equal particle counts; each thread's
   // pairs in cell order, concatenated in range order: the serial order.
   int used = 1;
@@ -218,67 +230,89 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
   {
     const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
     if (t == 0) used = int(nt);
-    const std::uint32_t items = cell_start_[nc];
+    const std::uint32_t n_items = cell_start_[nc];
     auto first_cell = [&](std::size_t k) {
-      const std::uint32_t target = std::uint32_t(std::uint64_t(items) * k / nt);
+      const std::uint32_t target = std::uint32_t(std::uint64_t(n_items) * k / nt);
       return std::size_t(std::lower_bound(cell_start_.begin(), cell_start_.begin() + std::ptrdiff_t(nc), target) -
                          cell_start_.begin());
     };
     const std::size_t c_begin = t == 0 ? 0 : first_cell(t), c_end = t + 1 == nt ? nc : first_cell(t + 1);
-    auto& out_i = thread_pairs_[t].i;
-    auto& out_j = thread_pairs_[t].j;
-    out_i.clear();
-    out_j.clear();
-    auto consider = [&](std::uint32_t a, std::uint32_t b) {
-      if (a < n_wall && b < n_wall) return;  // wall-wall: bonds only (SPEC §5)
-      const double dx = x[a] - x[b], dy = y[a] - y[b], dz = z[a] - z[b];
-      if (dx * dx + dy * dy + dz * dz >= rc2) return;
-      if (ps.id[a] < ps.id[b]) {
-        out_i.push_back(a);
-        out_j.push_back(b);
-      } else {
-        out_i.push_back(b);
-        out_j.push_back(a);
+    ThreadPairs& tp = thread_pairs_[t];
+    // Everything the loop reads in locals: the compress-stores may alias any
+    // memory, so members would be reloaded after every append.
+    std::size_t n = 0, cap = tp.i.size();
+    std::uint32_t *oi = tp.i.data(), *oj = tp.j.data();
+    auto room = [&](std::size_t more) {  // out arrays never shrink: a warm rebuild allocates nothing
+      if (cap < n + more) {
+        tp.i.resize(2 * (n + more) + 1024), tp.j.resize(tp.i.size());
+        oi = tp.i.data(), oj = tp.j.data(), cap = tp.i.size();
       }
     };
-    for (std::size_t c = c_begin; c < c_end; ++c) {
-      const std::uint32_t b0 = cell_start_[c], b1 = cell_start_[c + 1];
-      for (std::uint32_t u = b0; u < b1; ++u)
-        for (std::uint32_t v = u + 1; v < b1; ++v) consider(cell_slots_[u], cell_slots_[v]);
-      for (const auto& o : kForward) {
-        const std::int64_t cx = std::int64_t(cell_cx_[c]) + o[0], cy = std::int64_t(cell_cy_[c]) + o[1],
-                           cz = std::int64_t(cell_cz_[c]) + o[2];
-        if (cx < 0 || cy < 0 || cz < 0) continue;
-        std::uint32_t other;
-        if (use_dense_) {
-          if (cx >= dims_[0] || cy >= dims_[1] || cz >= dims_[2]) continue;
-          other = dense_[(std::uint64_t(cz) * dims_[1] + std::uint64_t(cy)) * dims_[0] + std::uint64_t(cx)];
-        } else {
-          other = find_cell(kernels::morton3(std::uint32_t(cx), std::uint32_t(cy), std::uint32_t(cz)));
-        }
-        if (other == std::numeric_limits<std::uint32_t>::max()) continue;
-        const std::uint32_t e0 = cell_start_[other], e1 = cell_start_[other + 1];
-        for (std::uint32_t u = b0; u < b1; ++u)
-          for (std::uint32_t v = e0; v < e1; ++v) consider(cell_slots_[u], cell_slots_[v]);
+    const kernels::SearchItems it = items;
+    const std::uint32_t *start = cell_start_.data(), *range = cell_range_.data(), *dense = dense_.data();
+    const std::uint32_t *ccx = cell_cx_.data(), *ccy = cell_cy_.data(), *ccz = cell_cz_.data();
+    const std::int64_t d0 = dims_[0], d1 = dims_[1], d2 = dims_[2];
+    const bool use_dense = use_dense_;
+    // The cell at a grid position (1 + its index), 0 outside the grid or empty.
+    auto lookup = [&](std::int64_t cx, std::int64_t cy, std::int64_t cz) -> std::uint32_t {
+      if (use_dense) {
+        const bool in = cx >= 0 && cy >= 0 && cz >= 0 && cx < d0 && cy < d1 && cz < d2;
+        return in ? dense[(cz * d1 + cy) * d0 + cx] : 0;
       }
+      if (cx < 0 || cy < 0 || cz < 0) return 0;
+      const std::uint32_t c = find_cell(kernels::morton3(std::uint32_t(cx), std::uint32_t(cy), std::uint32_t(cz)));
+      return c == std::numeric_limits<std::uint32_t>::max() ? 0 : c + 1;
+    };
+    std::uint32_t e0[13], e1[13];
+    for (std::size_t c = c_begin; c < c_end; ++c) {
+      const std::uint32_t b0 = start[c], b1 = start[c + 1];
+      for (int o = 0; o < 13; ++o) {
+        const std::uint32_t k = lookup(std::int64_t(ccx[c]) + kForward[o][0], std::int64_t(ccy[c]) + kForward[o][1],
+                                       std::int64_t(ccz[c]) + kForward[o][2]);
+        e0[o] = range[k], e1[o] = range[k + 1];
+      }
+      auto probe = [&](std::uint32_t u) {
+        return kernels::SearchProbe{it.x[u], it.y[u], it.z[u], it.slot[u], it.id[u], it.slot[u] < n_wall};
+      };
+      if (b1 - b0 == 1) {  // most cells hold one particle
+        const kernels::SearchProbe a = probe(b0);
+        for (int o = 0; o < 13; ++o) {
+          room(e1[o] - e0[o]);
+          n = kernels::append_pairs(a, it, e0[o], e1[o], rc2, n_wall, oi, oj, n);
+        }
+        continue;
+      }
+      for (std::uint32_t u = b0; u < b1; ++u) {
+        room(b1 - u);
+        n = kernels::append_pairs(probe(u), it, u + 1, b1, rc2, n_wall, oi, oj, n);
+      }
+      for (int o = 0; o < 13; ++o)
+        for (std::uint32_t u = b0; u < b1; ++u) {
+          room(e1[o] - e0[o]);
+          n = kernels::append_pairs(probe(u), it, e0[o], e1[o], rc2, n_wall, oi, oj, n);
+        }
     }
+    tp.n = n;
   }
   std::size_t np = 0;
-  for (int t = 0; t < used; ++t) np += thread_pairs_[std::size_t(t)].i.size();
+  for (int t = 0; t < used; ++t) np += thread_pairs_[std::size_t(t)].n;
   pl.i.resize(np);
   pl.j.resize(np);
   std::size_t o = 0;
   for (int t = 0; t < used; ++t) {
     const auto& tp = thread_pairs_[std::size_t(t)];
-    std::copy(tp.i.begin(), tp.i.end(), pl.i.begin() + std::ptrdiff_t(o));
-    std::copy(tp.j.begin(), tp.j.end(), pl.j.begin() + std::ptrdiff_t(o));
-    o += tp.i.size();
+    std::copy(tp.i.begin(), tp.i.begin() + std::ptrdiff_t(tp.n), pl.i.begin() + std::ptrdiff_t(o));
+    std::copy(tp.j.begin(), tp.j.begin() + std::ptrdiff_t(tp.n), pl.j.begin() + std::ptrdiff_t(o));
+    o += tp.n;
   }
 
-  for (auto* v : {&pl.dtx, &pl.dty, &pl.dtz}) v->assign(np, 0.0);
-  pl.force.assign(np, PairList::Force{});
+  // dtx..dtz and touch are set for every pair by the history lookup after
+  // this, and a pair's force is read only where it touches, after the
+  // contact pass has written it: no fill needed (832 KB per rebuild).
+  for (auto* v : {&pl.dtx, &pl.dty, &pl.dtz}) v->resize(np);
+  pl.force.resize(np);
   pl.live.assign(np, 1);
-  pl.touch.assign(np, 0);
+  pl.touch.resize(np);
   pl.touching.clear();
   build_incidences(ps, pl, threads);
 }

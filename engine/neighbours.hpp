@@ -77,16 +77,21 @@ class Neighbours {
   std::vector<std::uint64_t> inc_keys_;  // build_incidences: partner id << 32 | entry
   std::vector<std::uint32_t> inc_cursor_;  // build_incidences: per thread and slot
   std::vector<std::uint32_t> cell_slots_, cell_start_;
+  std::vector<std::uint32_t> cell_range_;  // cell_start_ behind one empty cell (see sort_and_bin)
+  std::vector<double> item_x_, item_y_, item_z_;  // the items' positions in cell order
+  std::vector<std::uint32_t> item_id_;
   std::vector<std::uint64_t> cell_key_;
   std::vector<std::uint32_t> cell_cx_, cell_cy_, cell_cz_;
   std::vector<std::uint64_t> hash_keys_;
   std::vector<std::uint32_t> hash_vals_;
-  // The cell of each grid position when the grid is small enough to hold
-  // densely (most rebuilds: an index instead of a hash probe per lookup);
-  // dense_used_ lists the entries set, to clear them at the next rebuild.
+  // 1 + the cell of each grid position (0: empty) when the grid is small
+  // enough to hold densely (most rebuilds: an index instead of a hash probe
+  // per lookup); dense_used_ lists the entries set, to clear them at the
+  // next rebuild.
   std::vector<std::uint32_t> dense_, dense_used_;
   struct alignas(64) ThreadPairs {
-    std::vector<std::uint32_t> i, j;
+    std::vector<std::uint32_t> i, j;  // the first n entries are this thread's pairs
+    std::size_t n = 0;
   };
   std::vector<ThreadPairs> thread_pairs_;
   bool use_dense_ = false;

@@ -260,47 +260,91 @@ void Simulation::rebuild() {
 }
 
 // Thread ranges of a step (the results do not depend on them). Each thread
-// integrates a slot range and computes the pairs anchored there (anchor =
-// the larger slot, the grain's), so that the positions a thread's contact
-// pass reads are mostly those its own AB2 pass wrote, in its own cache; the
-// boundaries balance an estimate of the work: per slot (AB2, checks,
-// gather), per wall particle (tether, bonds), per candidate pair (the touch
-// test) and per pair with contact history (the contact kernel).
+// integrates a slot range and computes the pairs anchored in a slot range
+// (anchor = the larger slot, the grain's), so that the positions a thread's
+// contact pass reads are mostly those its own AB2 pass wrote, in its own
+// cache. The two phases are separated by barriers, so each gets its own cut:
+// the contact phase balances an estimate per candidate pair (the touch test),
+// per pair with contact history (the kernel) and per wall particle (bonds,
+// pre-check); the gather + AB2 phase one per slot, per wall (tether, bond
+// sums) and per incidence with history (the gather). Each estimate is then
+// scaled by what each thread measurably took per unit of it since the last
+// plan: the model's errors (walls and the densest flow sit in the low slots)
+// and a vCPU slowed by the host's other tenants both show up there, and a
+// fixed model left one thread waiting ~15 us per step at the barrier.
 void Simulation::plan_splits(int T) {
-  constexpr double kSlot = 5, kWall = 12, kPair = 2.2, kTouch = 25;
+  constexpr double kSlot = 5, kWallA = 6, kInc = 3, kWallC = 6, kPair = 2.2, kTouch = 25;
   const std::size_t na = ps_.n_active(), np = pl_.size(), nw = std::min(ps_.n_wall, na);
-  split_cost_.assign(na + 1, kSlot);
-  for (std::size_t s = 0; s < nw; ++s) split_cost_[s] += kWall;
-  for (std::size_t p = 0; p < np; ++p) split_cost_[std::max(pl_.i[p], pl_.j[p])] += kPair + (pl_.touch[p] ? kTouch : 0.0);
-  double total = 0;
-  for (std::size_t s = 0; s < na; ++s) total += split_cost_[s];
-  split_slots_.assign(std::size_t(T) + 1, na);
-  split_pairs_.assign(std::size_t(T) + 1, np);
-  split_slots_[0] = split_pairs_[0] = 0;
-  double run = 0;
-  std::size_t s = 0;
-  for (int b = 1; b < T; ++b) {
-    const double goal = total * double(b) / double(T);
-    while (s < na && run + split_cost_[s] <= goal) run += split_cost_[s++];
-    split_slots_[std::size_t(b)] = s;
+  const std::size_t nT = std::size_t(T);
+  // The measured seconds per unit of estimate since the last plan, relative
+  // to the threads' mean, smoothed over plans (a plan lasts ~60 steps).
+  if (rate_threads_ != T) {
+    rate_c_.assign(nT, 1.0), rate_a_.assign(nT, 1.0);
+    planned_c_.assign(nT, 0.0), planned_a_.assign(nT, 0.0);
+    rate_threads_ = T;
+  } else if (T > 1) {
+    auto update = [&](std::vector<double>& rate, const std::vector<double>& planned, auto seconds) {
+      auto measured = [&](std::size_t t) { return seconds(scratch_[t]) / (double(scratch_[t].meas_n) * planned[t]); };
+      double mean = 0;
+      for (std::size_t t = 0; t < nT; ++t) {
+        const double r = scratch_[t].meas_n > 0 && planned[t] > 0 ? measured(t) : 0.0;
+        if (!(r > 0 && std::isfinite(r))) return;  // nothing measured
+        mean += r / double(T);
+      }
+      for (std::size_t t = 0; t < nT; ++t) rate[t] = std::clamp(0.5 * rate[t] + 0.5 * measured(t) / mean, 0.25, 4.0);
+    };
+    update(rate_c_, planned_c_, [](const ThreadScratch& sc) { return sc.meas_c; });
+    update(rate_a_, planned_a_, [](const ThreadScratch& sc) { return sc.meas_a; });
   }
+  for (std::size_t t = 0; t < nT; ++t) scratch_[t].meas_c = scratch_[t].meas_a = 0, scratch_[t].meas_n = 0;
+
+  cost_c_.assign(na, 0.0);
+  cost_a_.assign(na, kSlot);
+  for (std::size_t s = 0; s < nw; ++s) cost_c_[s] += kWallC, cost_a_[s] += kWallA;
+  for (std::size_t p = 0; p < np; ++p) {
+    cost_c_[std::max(pl_.i[p], pl_.j[p])] += kPair + (pl_.touch[p] ? kTouch : 0.0);
+    if (pl_.touch[p]) cost_a_[pl_.i[p]] += kInc, cost_a_[pl_.j[p]] += kInc;
+  }
+  // Cut `cost` so that thread t's share times rate[t] is the same for all.
+  auto cut = [&](const std::vector<double>& cost, const std::vector<double>& rate, std::vector<std::size_t>& out,
+                 std::vector<double>& planned) {
+    double total = 0, inv = 0;
+    for (std::size_t s = 0; s < na; ++s) total += cost[s];
+    for (std::size_t t = 0; t < nT; ++t) inv += 1.0 / rate[t];
+    out.assign(nT + 1, na);
+    out[0] = 0;
+    double run = 0, goal = 0;
+    std::size_t s = 0;
+    for (std::size_t b = 1; b < nT; ++b) {
+      goal += total / (rate[b - 1] * inv);
+      while (s < na && run + cost[s] <= goal) run += cost[s++];
+      out[b] = s;
+    }
+    for (std::size_t t = 0; t < nT; ++t) {
+      planned[t] = 0;
+      for (std::size_t k = out[t]; k < out[t + 1]; ++k) planned[t] += cost[k];
+    }
+  };
+  cut(cost_c_, rate_c_, split_anchor_, planned_c_);
+  cut(cost_a_, rate_a_, split_slots_, planned_a_);
   // Pairs [split_pairs_[b], split_pairs_[b+1]) go to thread b: as many as are
-  // anchored in its slot range (the pair order follows the slot order closely).
-  for (int b = 1; b < T; ++b) {
+  // anchored in its contact range (the pair order follows the slot order closely).
+  split_pairs_.assign(nT + 1, np);
+  split_pairs_[0] = 0;
+  for (std::size_t b = 1; b < nT; ++b) {
     std::size_t count = 0;
-    for (std::size_t p = 0; p < np; ++p) count += std::max(pl_.i[p], pl_.j[p]) < split_slots_[std::size_t(b)];
-    split_pairs_[std::size_t(b)] = count;
+    for (std::size_t p = 0; p < np; ++p) count += std::max(pl_.i[p], pl_.j[p]) < split_anchor_[b];
+    split_pairs_[b] = count;
   }
-  // Each thread's walls: their tethers and wall checks, and the bonds listed
-  // under them (bond_i_ ascending), so that no thread reads walls another one
-  // has just integrated.
-  split_bonds_.assign(std::size_t(T) + 1, bond_i_.size());
+  // Each thread's walls in the contact phase: their bonds (bond_i_
+  // ascending: those listed under them) and their pre-checks.
+  split_bonds_.assign(nT + 1, bond_i_.size());
   split_bonds_[0] = 0;
-  for (int b = 1; b < T; ++b) {
-    const std::size_t w = std::min(split_slots_[std::size_t(b)], nw);
-    split_bonds_[std::size_t(b)] =
+  for (std::size_t b = 1; b < nT; ++b) {
+    const std::size_t w = std::min(split_anchor_[b], nw);
+    split_bonds_[b] =
         bonds_by_wall_ ? std::size_t(std::lower_bound(bond_i_.begin(), bond_i_.end(), std::uint32_t(w)) - bond_i_.begin())
-                       : bond_i_.size() * std::size_t(b) / std::size_t(T);
+                       : bond_i_.size() * b / nT;
   }
   split_threads_ = T;
 }
@@ -371,6 +415,10 @@ void Simulation::run_step() {
   const std::size_t words = (2 * pl_.size() + 63) / 64;
   for (auto& sc : scratch_) {
     sc.bits.resize(words);
+    // Room for any split: the thread ranges follow measured times, so a
+    // thread's share is not reproducible, but these bounds are.
+    if (sc.touching.capacity() < pl_.size()) sc.touching.reserve(pl_.size());
+    if (sc.leaving_slots.capacity() < ps_.n_active()) sc.leaving_slots.reserve(ps_.n_active());
     sc.leaving = 0;
     sc.leaving_slots.clear();
     sc.moved = false;
@@ -398,19 +446,20 @@ void Simulation::run_step() {
     const std::size_t sb = planned_split ? split_slots_[t] : na * t / nt;
     const std::size_t se = planned_split ? split_slots_[t + 1] : na * (t + 1) / nt;
     const std::size_t nw = std::min(ps_.n_wall, na);
-    const double a0 = timing ? omp_get_wtime() : 0.0;
+    const bool clock = timing || (planned_split && nt > 1);  // plan_splits' feedback
+    const double a0 = clock ? omp_get_wtime() : 0.0;
     if (planned_split) {
       contact_pass<B>(sc, split_pairs_[t], split_pairs_[t + 1]);
       bond_pass<B>(split_bonds_[t], split_bonds_[t + 1]);
-      wall_precheck(sc, std::min(sb, nw), std::min(se, nw));
+      wall_precheck(sc, std::min(split_anchor_[t], nw), std::min(split_anchor_[t + 1], nw));
     } else {
       contact_pass<B>(sc, np * t / nt, np * (t + 1) / nt);
       bond_pass<B>(nbond * t / nt, nbond * (t + 1) / nt);
       wall_precheck(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
     }
-    const double a1 = timing ? omp_get_wtime() : 0.0;
+    const double a1 = clock ? omp_get_wtime() : 0.0;
 #pragma omp barrier
-    const double a2 = timing ? omp_get_wtime() : 0.0;
+    const double a2 = clock ? omp_get_wtime() : 0.0;
     bool suspect = false;
     for (std::size_t k = 0; k < nt; ++k) suspect = suspect || scratch_[k].suspect;
     const bool observe = bool(observer_) && (planned || suspect);
@@ -443,6 +492,7 @@ void Simulation::run_step() {
         gather<B>(cb, ce, nt, f);
         integrate<B>(sc, cb, ce, dz_rigid, f);
       }
+      if (clock && !first_step_) sc.meas_c += a1 - a0, sc.meas_a += omp_get_wtime() - a2, ++sc.meas_n;
     }
     if (timing) {
       PhaseTimes& ph = phases_[t];

@@ -138,6 +138,8 @@ class Simulation {
     std::vector<std::uint32_t> leaving_slots;  // the grains that left the domain this step
     kernels::AlignedVector<double> force;  // a chunk's forces and torques (6 x kChunk), in L1
     std::int64_t leaving = 0;              // grains that left the domain this step
+    double meas_c = 0, meas_a = 0;         // seconds in the two phases since the last plan_splits
+    std::int64_t meas_n = 0;               // over this many steps (without an observer)
     bool moved = false;                    // a rebuild is due
     bool suspect = false;                  // the blow-up pre-check fired in this thread's ranges
   };
@@ -184,9 +186,14 @@ class Simulation {
   std::vector<ThreadScratch> scratch_;
   bool phase_timing_ = false;
   std::vector<PhaseTimes> phases_;
-  std::vector<std::size_t> split_pairs_, split_slots_, split_bonds_;  // per-thread ranges (plan_splits)
+  // Per-thread ranges (plan_splits): the contact phase's anchor slots, pairs
+  // and bonds; the gather + AB2 phase's slots.
+  std::vector<std::size_t> split_anchor_, split_pairs_, split_bonds_, split_slots_;
   bool bonds_by_wall_ = false;  // bond_i_ ascending: a thread's bonds are those of its walls
-  std::vector<double> split_cost_;
+  std::vector<double> cost_c_, cost_a_;        // each slot's estimated work in the two phases
+  std::vector<double> rate_c_, rate_a_;        // per thread: measured time per unit of estimate
+  std::vector<double> planned_c_, planned_a_;  // per thread: the estimate of its range
+  int rate_threads_ = 0;                                 // the T the rates were measured for
   int split_threads_ = 0;                                // the T they were planned for; 0: replan
   std::vector<double> bfx_, bfy_, bfz_;                 // bond forces on the first wall of each bond
   std::vector<std::uint32_t> bond_i_, bond_j_;
