@@ -52,10 +52,21 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
   hist_keys_.assign(table_size_for(pl.touching.size() + 1), kEmpty);
   hist_vals_.resize(3 * hist_keys_.size());
   const std::size_t hmask = hist_keys_.size() - 1;
+  // The ids with a history, as bits: most new pairs have none, and two bit
+  // tests are cheaper than a probe of the table.
+  auto carried = [&](std::uint32_t p) {
+    return pl.live[p] && (pl.dtx[p] != 0.0 || pl.dty[p] != 0.0 || pl.dtz[p] != 0.0);
+  };
+  std::uint32_t id_hi = 0;
+  for (std::uint32_t p : pl.touching)
+    if (carried(p)) id_hi = std::max({id_hi, ps.id[pl.i[p]], ps.id[pl.j[p]]});
+  hist_ids_.assign(id_hi / 64 + 1, 0);
   for (std::uint32_t p : pl.touching) {
-    if (!pl.live[p]) continue;
-    if (pl.dtx[p] == 0.0 && pl.dty[p] == 0.0 && pl.dtz[p] == 0.0) continue;
-    const std::uint64_t key = std::uint64_t(ps.id[pl.i[p]]) << 32 | ps.id[pl.j[p]];
+    if (!carried(p)) continue;
+    const std::uint32_t a = ps.id[pl.i[p]], b = ps.id[pl.j[p]];
+    hist_ids_[a >> 6] |= std::uint64_t(1) << (a & 63);
+    hist_ids_[b >> 6] |= std::uint64_t(1) << (b & 63);
+    const std::uint64_t key = std::uint64_t(a) << 32 | b;
     std::size_t h = mix(key) & hmask;
     while (hist_keys_[h] != kEmpty) h = (h + 1) & hmask;
     hist_keys_[h] = key;
@@ -70,18 +81,21 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
   const std::int64_t np = std::int64_t(pl.size());
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (std::int64_t p = 0; p < np; ++p) {
-    const std::uint64_t key = std::uint64_t(ps.id[pl.i[p]]) << 32 | ps.id[pl.j[p]];
+    const std::uint32_t a = ps.id[pl.i[p]], b = ps.id[pl.j[p]];
+    auto has = [&](std::uint32_t id) { return id <= id_hi && (hist_ids_[id >> 6] >> (id & 63) & 1u); };
+    const std::uint64_t key = std::uint64_t(a) << 32 | b;
     std::size_t h = mix(key) & hmask;
     double hx = 0, hy = 0, hz = 0;
-    while (hist_keys_[h] != kEmpty) {
-      if (hist_keys_[h] == key) {
-        hx = hist_vals_[3 * h];
-        hy = hist_vals_[3 * h + 1];
-        hz = hist_vals_[3 * h + 2];
-        break;
+    if (has(a) && has(b))
+      while (hist_keys_[h] != kEmpty) {
+        if (hist_keys_[h] == key) {
+          hx = hist_vals_[3 * h];
+          hy = hist_vals_[3 * h + 1];
+          hz = hist_vals_[3 * h + 2];
+          break;
+        }
+        h = (h + 1) & hmask;
       }
-      h = (h + 1) & hmask;
-    }
     pl.dtx[p] = hx;
     pl.dty[p] = hy;
     pl.dtz[p] = hz;
@@ -91,10 +105,17 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
   }
   pl.touching.reserve(pl.size());
 
-  const std::size_t n = ps.size();  // the rigid tail too: its z_ref times its drift
-  std::copy(ps.x.data(), ps.x.data() + n, ps.x_ref.data());
-  std::copy(ps.y.data(), ps.y.data() + n, ps.y_ref.data());
-  std::copy(ps.z.data(), ps.z.data() + n, ps.z_ref.data());
+  // The active slots and the rigid tail's first, whose z_ref times the
+  // tail's drift (no one reads the other rigid slots' references).
+  const std::size_t n = std::min(ps.size(), ps.n_active() + 1);
+#pragma omp parallel num_threads(threads) if (threads > 1)
+  {
+    const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
+    const std::size_t b = n * t / nt, e = n * (t + 1) / nt;
+    std::copy(ps.x.data() + b, ps.x.data() + e, ps.x_ref.data() + b);
+    std::copy(ps.y.data() + b, ps.y.data() + e, ps.y_ref.data() + b);
+    std::copy(ps.z.data() + b, ps.z.data() + e, ps.z_ref.data() + b);
+  }
   ++rebuilds_;
 }
 
@@ -238,11 +259,12 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
     };
     const std::size_t c_begin = t == 0 ? 0 : first_cell(t), c_end = t + 1 == nt ? nc : first_cell(t + 1);
     ThreadPairs& tp = thread_pairs_[t];
-    // Everything the loop reads in locals: the compress-stores may alias any
-    // memory, so members would be reloaded after every append.
+    // Everything the loop reads in locals: the appends' vector stores may
+    // alias any memory, so members would be reloaded after every append.
     std::size_t n = 0, cap = tp.i.size();
     std::uint32_t *oi = tp.i.data(), *oj = tp.j.data();
     auto room = [&](std::size_t more) {  // out arrays never shrink: a warm rebuild allocates nothing
+      more += 8;  // append_pairs' vector stores
       if (cap < n + more) {
         tp.i.resize(2 * (n + more) + 1024), tp.j.resize(tp.i.size());
         oi = tp.i.data(), oj = tp.j.data(), cap = tp.i.size();
@@ -322,9 +344,10 @@ void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl, int thr
   // and fills the entries of its own pair range (a cursor per slot and
   // thread); the order within a slot is then the partner ids' whatever the
   // fill order, since a slot's partners are distinct.
-  const std::size_t n = ps.size(), np = pl.size();
+  // Pairs join active slots only: the rigid tail's slots have no entries.
+  const std::size_t n = ps.n_active(), np = pl.size();
   const int T = np >= 4096 ? std::max(1, threads) : 1;
-  pl.inc_start.assign(n + 1, 0);
+  pl.inc_start.resize(ps.size() + 1);
   inc_cursor_.assign(std::size_t(T) * n, 0);
   pl.inc.resize(2 * np);
   inc_keys_.resize(2 * np);
@@ -351,7 +374,7 @@ void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl, int thr
           e += c;
         }
       }
-      pl.inc_start[n] = e;
+      std::fill(pl.inc_start.begin() + std::ptrdiff_t(n), pl.inc_start.end(), e);
     }
     // Each entry keyed by its partner's id in the high half, so that the sort
     // below compares keys in hand.

@@ -98,6 +98,7 @@ class Neighbours {
   // History carried across a rebuild, keyed by (id_i << 32 | id_j).
   std::vector<std::uint64_t> hist_keys_;
   std::vector<double> hist_vals_;
+  std::vector<std::uint64_t> hist_ids_;  // bit id: the id is in some carried history
 };
 
 }  // namespace granjet

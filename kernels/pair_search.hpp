@@ -7,8 +7,8 @@
 // Why a kernel: the grid's cells hold ~1.4 particles on average in the jet
 // impact, so a loop per cell pair with a branch per candidate mispredicts at
 // nearly every cell. The AVX-512 form tests up to 8 candidates with masked
-// loads and appends the hits with compress-stores, with no branch per
-// candidate or per cell. Both forms append exactly the same pairs in the same
+// loads and appends the hits by compressing them in a register, with no
+// branch per candidate or per cell. Both forms append exactly the same pairs in the same
 // order: the distance is the same IEEE expression, (dx*dx + dy*dy) + dz*dz,
 // compared the same way (a pair is kept unless d2 >= rc2).
 #pragma once
@@ -34,8 +34,9 @@ struct SearchProbe {
   bool wall;
 };
 
-/// Scalar reference. out_i and out_j have room for n + (e1 - e0) entries;
-/// returns the new count.
+/// Scalar reference. out_i and out_j have room for n + (e1 - e0) + 8
+/// entries (the SIMD form writes whole vectors; entries past the returned
+/// count are scratch); returns the new count.
 inline std::size_t append_pairs_scalar(const SearchProbe& a, const SearchItems& it, std::size_t e0, std::size_t e1,
                                        double rc2, std::uint32_t n_wall, std::uint32_t* out_i, std::uint32_t* out_j,
                                        std::size_t n) {
@@ -73,8 +74,11 @@ inline std::size_t append_pairs_avx512(const SearchProbe& a, const SearchItems& 
     const __m256i bid = _mm256_maskz_loadu_epi32(in, it.id + v);
     const __mmask8 a_first = _mm256_cmplt_epu32_mask(aid, bid);
     const __m256i i = _mm256_mask_blend_epi32(a_first, b, aslot), j = _mm256_mask_blend_epi32(a_first, aslot, b);
-    _mm256_mask_compressstoreu_epi32(out_i + n, keep, i);
-    _mm256_mask_compressstoreu_epi32(out_j + n, keep, j);
+    // Compress in a register and store all 8 lanes: the compress-store to
+    // memory is microcoded on AMD's cores. Lanes past the kept ones land in
+    // the room after n that the caller provides (8 entries).
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out_i + n), _mm256_maskz_compress_epi32(keep, i));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out_j + n), _mm256_maskz_compress_epi32(keep, j));
     n += std::size_t(__builtin_popcount(unsigned(keep)));
   }
   return n;
