@@ -169,7 +169,7 @@ void Simulation::restore_counters(std::int64_t step, bool first_step, std::int64
   step_ = step;
   first_step_ = first_step;
   grains_alive_ = grains_alive;
-  rebuild_known_ = xyz4_valid_ = false;
+  rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = false;
 }
 
 void Simulation::refresh_xyz4() {
@@ -405,9 +405,11 @@ void Simulation::step() {
 // with the removal and rebuild checks over the same slot ranges.
 template <class B>
 void Simulation::run_step() {
-  // Threads only where they pay: below ~2,500 active slots per thread the
-  // barriers cost more than the work they split (MACHINE.md). The results do
-  // not depend on the thread count.
+  // Threads only where they pay: below ~1,000 active slots per thread the
+  // fork, join and barrier (~5 us at 2 cores, MACHINE.md) cost more than the
+  // work they split. 2,500 until the fifth session; 1,000 made the impact
+  // window t = 20..70 7% faster on 2 threads (perf/STEP.md). The results
+  // do not depend on the thread count.
   const int T = std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_)));
   if (scratch_.size() < std::size_t(T)) scratch_.resize(std::size_t(T));  // grows once; entries past T idle
   if (phase_timing_ && phases_.size() < std::size_t(T)) phases_.resize(std::size_t(T));
@@ -417,7 +419,7 @@ void Simulation::run_step() {
     sc.bits.resize(words);
     // Room for any split: the thread ranges follow measured times, so a
     // thread's share is not reproducible, but these bounds are.
-    if (sc.touching.capacity() < pl_.size()) sc.touching.reserve(pl_.size());
+    if (sc.touching.capacity() < pl_.size()) sc.touching.reserve(pl_.size()), sc.wall_fz.reserve(pl_.size());
     if (sc.leaving_slots.capacity() < ps_.n_active()) sc.leaving_slots.reserve(ps_.n_active());
     sc.leaving = 0;
     sc.leaving_slots.clear();
@@ -425,6 +427,7 @@ void Simulation::run_step() {
     sc.suspect = false;
   }
   std::exception_ptr failure;
+  wall_fz_valid_ = true;  // the threads' lists, once the contact pass below has run
   const bool planned = observer_ && (!observe_when_ || observe_when_(global_step()));
   // The rigid block's drift since the rebuild after this step (its z are
   // advanced after the AB2 pass, by this increment).
@@ -638,6 +641,14 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
     finite = finite && std::isfinite(f.f.x + f.f.y + f.f.z + f.torque.x + f.torque.y + f.torque.z);
   }
   sc.suspect = suspect || !finite;
+  // The z forces of the grain-wall pairs (the wall is j: walls have the
+  // larger ids), for target_force_z: the runner sums them after every step,
+  // and from this thread's own records it reads two lines instead of one
+  // record per pair written by either core.
+  sc.wall_fz.clear();
+  const std::size_t n_wall = ps_.n_wall;
+  for (std::size_t q = 0; q < nc; ++q)
+    if (pj[tp[q]] < n_wall) sc.wall_fz.push_back(pl_.force[tp[q]].fz);
   for (std::size_t q = 0; q < nc; ++q) {
     const std::uint32_t p = tp[q];
     bits[ei[p] >> 6] |= std::uint64_t(1) << (ei[p] & 63);
@@ -859,7 +870,14 @@ void Simulation::remove_grains() {
 }
 
 double Simulation::target_force_z() const {
+  // The touching list is the threads' lists in thread order, so summing the
+  // threads' wall forces in that order is the same sum, bit for bit.
   double f = 0;
+  if (wall_fz_valid_) {
+    for (std::size_t k = 0; k < threads_in_step_; ++k)
+      for (const double fz : scratch_[k].wall_fz) f -= fz;
+    return f;
+  }
   for (std::uint32_t p : pl_.touching)
     if (pl_.j[p] < ps_.n_wall) f -= pl_.force[p].fz;  // i is the grain: walls have the larger ids
   return f;

@@ -108,18 +108,18 @@ class Simulation {
     phases_.assign(phases_.size(), PhaseTimes{});
   }
   const std::vector<PhaseTimes>& phase_times() const { return phases_; }
-  /// A step runs on min(threads, active slots / n) threads (default 2,500;
+  /// A step runs on min(threads, active slots / n) threads (default 1,000;
   /// also the environment's GRANJET_MIN_SLOTS_PER_THREAD): 1 uses every thread.
   void set_min_slots_per_thread(std::int64_t n) { min_slots_per_thread_ = std::size_t(std::max<std::int64_t>(1, n)); }
 
   // Mutable access for tests and checkpoints (invalidates the cached
   // rebuild decision: the next step recomputes it from the state).
   ParticleStore& particles_mut() {
-    rebuild_known_ = xyz4_valid_ = false;
+    rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = false;
     return ps_;
   }
   PairList& pairs_mut() {
-    rebuild_known_ = false;
+    rebuild_known_ = wall_fz_valid_ = false;
     ++pairs_epoch_;
     return pl_;
   }
@@ -133,6 +133,7 @@ class Simulation {
  private:
   struct alignas(64) ThreadScratch {
     std::vector<std::uint32_t> touching;   // this thread's touching pairs, ascending
+    std::vector<double> wall_fz;           // fz of its grain-wall pairs among them, in that order
     std::vector<std::uint64_t> bits;       // its touching incidences (bit e of inc)
     std::int64_t bits_epoch = -1;          // the pair list the bits and `touching` belong to
     std::vector<std::uint32_t> leaving_slots;  // the grains that left the domain this step
@@ -205,12 +206,13 @@ class Simulation {
   std::int64_t step_ = 0, step0_ = 0;
   std::int64_t grains_alive_ = 0, grains_total_ = 0;
   std::size_t threads_in_step_ = 1;
-  std::size_t min_slots_per_thread_ = 2500;
+  std::size_t min_slots_per_thread_ = 1000;
   bool first_step_ = true;
   std::int64_t pairs_epoch_ = 0;    // changes whenever pl_ may have changed its layout
   bool rigid_jet_ = false;          // run.rigid_jet with a built jet
   bool rebuild_pending_ = false;    // decided at the end of the previous step
   bool rebuild_known_ = false;      // false: decide from the state (after a restore or mutation)
+  bool wall_fz_valid_ = false;      // the scratch lists hold this step's grain-wall forces
 };
 
 }  // namespace granjet

@@ -120,7 +120,7 @@ TEST(EndToEnd, SmallJetConservesGrainsAndMomentum) {
 
 TEST(EndToEnd, OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical) {
   TempDir dir;
-  // A step uses one thread per 2,500 active slots by default; make this small
+  // A step uses one thread per 1,000 active slots by default; make this small
   // jet really use both.
   setenv("GRANJET_MIN_SLOTS_PER_THREAD", "1", 1);
   // ctest runs tests side by side on 2 cores: waiting threads sleep rather
