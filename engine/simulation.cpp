@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <exception>
+#include <limits>
 #include <utility>
 
 #include "engine/blowup.hpp"
@@ -454,11 +455,11 @@ void Simulation::run_step() {
     if (planned_split) {
       contact_pass<B>(sc, split_pairs_[t], split_pairs_[t + 1]);
       bond_pass<B>(split_bonds_[t], split_bonds_[t + 1]);
-      wall_precheck(sc, std::min(split_anchor_[t], nw), std::min(split_anchor_[t + 1], nw));
+      wall_precheck<B>(sc, std::min(split_anchor_[t], nw), std::min(split_anchor_[t + 1], nw));
     } else {
       contact_pass<B>(sc, np * t / nt, np * (t + 1) / nt);
       bond_pass<B>(nbond * t / nt, nbond * (t + 1) / nt);
-      wall_precheck(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
+      wall_precheck<B>(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
     }
     const double a1 = clock ? omp_get_wtime() : 0.0;
 #pragma omp barrier
@@ -527,14 +528,25 @@ void Simulation::collect_touching(std::size_t nt) {
 }
 
 // The blow-up pre-check of the wall particles (check_blowup's wall test).
+// In SIMD lanes: |a| <= DBL_MAX is isfinite(a) (false for NaN and inf).
+template <class B>
 void Simulation::wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const {
   bool bad = false;
-  for (std::size_t w = begin; w < end; ++w) {
-    const double v2 = ps_.vx[w] * ps_.vx[w] + ps_.vy[w] * ps_.vy[w] + ps_.vz[w] * ps_.vz[w];
-    bad = bad || !(std::isfinite(ps_.x[w]) && std::isfinite(ps_.y[w]) && std::isfinite(ps_.z[w]) &&
-                   std::isfinite(ps_.wx[w]) && std::isfinite(ps_.wy[w]) && std::isfinite(ps_.wz[w]) &&
-                   v2 <= blowup_v2_max_);
-  }
+  auto lanes = [&](auto lane, std::size_t w) {
+    using T = decltype(lane);
+    using kernels::load;
+    const T big(std::numeric_limits<double>::max());
+    auto finite = [&](const StaggeredArray& a) { return kernels::abs_(load<T>(a.data() + w)) <= big; };
+    const T vx = load<T>(ps_.vx.data() + w), vy = load<T>(ps_.vy.data() + w), vz = load<T>(ps_.vz.data() + w);
+    const auto ok = finite(ps_.x) && finite(ps_.y) && finite(ps_.z) && finite(ps_.wx) && finite(ps_.wy) &&
+                    finite(ps_.wz) && (vx * vx + vy * vy + vz * vz <= T(blowup_v2_max_));
+    constexpr unsigned full = (1u << kernels::LanesOf<T>::value) - 1;
+    bad = bad || kernels::lane_bits(ok) != full;
+  };
+  std::size_t w = begin;
+  if constexpr (!std::is_same_v<B, double>)
+    for (; w + B::size <= end; w += B::size) lanes(B(0.0), w);
+  for (; w < end; ++w) lanes(0.0, w);
   sc.suspect = sc.suspect || bad;
 }
 
@@ -665,15 +677,17 @@ void Simulation::bond_pass(std::size_t begin, std::size_t end) {
   const double *vx = ps_.vx.data(), *vy = ps_.vy.data(), *vz = ps_.vz.data();
   std::size_t k = begin;
   if constexpr (W > 1) {
-    alignas(64) double in[6][W];
+    // Positions from the packed records, as the touch test (the same
+    // differences, bit for bit); velocities gathered element by element.
+    alignas(64) double in[3][W];
     for (; k + W <= end; k += W) {
+      V r;
+      kernels::pair_deltas<T>(xyz4_.data(), bond_i_.data() + k, bond_j_.data() + k, r.x, r.y, r.z);
       for (std::size_t l = 0; l < W; ++l) {
         const std::uint32_t i = bond_i_[k + l], j = bond_j_[k + l];
-        in[0][l] = x[i] - x[j], in[1][l] = y[i] - y[j], in[2][l] = z[i] - z[j];
-        in[3][l] = vx[i] - vx[j], in[4][l] = vy[i] - vy[j], in[5][l] = vz[i] - vz[j];
+        in[0][l] = vx[i] - vx[j], in[1][l] = vy[i] - vy[j], in[2][l] = vz[i] - vz[j];
       }
-      const V f = kernels::bond_force<T>(bp_, V{T::load_aligned(in[0]), T::load_aligned(in[1]), T::load_aligned(in[2])},
-                                         V{T::load_aligned(in[3]), T::load_aligned(in[4]), T::load_aligned(in[5])});
+      const V f = kernels::bond_force<T>(bp_, r, V{T::load_aligned(in[0]), T::load_aligned(in[1]), T::load_aligned(in[2])});
       f.x.store_unaligned(bfx_.data() + k), f.y.store_unaligned(bfy_.data() + k), f.z.store_unaligned(bfz_.data() + k);
     }
   }

@@ -162,7 +162,7 @@ class Simulation {
   template <class B>
   void integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid, const SlotForces& f);
   void first_step_history(std::size_t begin, std::size_t end, const SlotForces& f);
-  void wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const;
+  template <class B> void wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const;
   void remove_grains();
   void refresh_xyz4();
 
