@@ -353,6 +353,7 @@ void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl, int thr
   inc_keys_.resize(2 * np);
   pl.inc_of_i.resize(np);
   pl.inc_of_j.resize(np);
+  pl.inc_slot.resize(2 * np);
   const std::uint32_t* id = ps.id.data();
 #pragma omp parallel num_threads(T) if (T > 1)
   {
@@ -396,6 +397,7 @@ void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl, int thr
     for (std::size_t s = s0; s < s1; ++s) {
       std::uint64_t* b = inc_keys_.data() + pl.inc_start[s];
       std::uint64_t* e = inc_keys_.data() + pl.inc_start[s + 1];
+      std::fill(pl.inc_slot.begin() + pl.inc_start[s], pl.inc_slot.begin() + pl.inc_start[s + 1], std::uint32_t(s));
       for (std::uint64_t* a = b + 1; a < e; ++a) {  // insertion sort: a handful of entries
         const std::uint64_t v = *a;
         std::uint64_t* c = a;

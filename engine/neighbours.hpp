@@ -27,6 +27,7 @@ struct PairList {
   // Incidences of each slot, ordered by partner id: the fixed-order gather.
   // Entry = pair index << 1 | (slot is j).
   std::vector<std::uint32_t> inc_start, inc;
+  std::vector<std::uint32_t> inc_slot;       // the slot of each entry (the gather finds it without a scan)
   // Position in inc of each pair's entry for i and for j: a touching pair sets
   // these bits, and the gather walks only the set bits (DESIGN.md step 3).
   std::vector<std::uint32_t> inc_of_i, inc_of_j;

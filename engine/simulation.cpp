@@ -714,6 +714,7 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt, cons
   for (double* a : f) std::fill(a, a + (end - begin), 0.0);
   const std::uint32_t* start = pl_.inc_start.data();
   const std::uint32_t* inc = pl_.inc.data();
+  const std::uint32_t* inc_slot = pl_.inc_slot.data();
   const std::uint32_t e0 = start[begin], e1 = start[end];
   std::size_t s = begin;
   double fx = 0, fy = 0, fz = 0, tx = 0, ty = 0, tz = 0;
@@ -735,9 +736,11 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt, cons
       while (m) {
         const std::uint32_t e = w * 64 + std::uint32_t(__builtin_ctzll(m));
         m &= m - 1;
-        if (e >= start[s + 1]) {
+        // The entry's slot from the table: no scan over the slots without
+        // a touching pair (most of them), no branch per slot.
+        if (inc_slot[e] != s) {
           flush();
-          while (e >= start[s + 1]) ++s;
+          s = inc_slot[e];
         }
         // x - f is x + (-f) exactly: a sign multiply instead of a branch
         // that mispredicts half the time, bitwise the same.
