@@ -3,6 +3,12 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 file(GLOB_RECURSE GRANJET_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+# The allocation test replaces the global operator new to count calls; clang's
+# static TSan runtime defines the same operators (a link error), and under a
+# sanitizer the count would be the sanitizer's allocator's anyway.
+if(GRANJET_SANITIZE MATCHES "thread")
+  list(FILTER GRANJET_TEST_SOURCES EXCLUDE REGEX "allocation_test\\.cpp$")
+endif()
 add_executable(granjet_tests ${GRANJET_TEST_SOURCES})
 target_link_libraries(granjet_tests PRIVATE granjet_engine GTest::gtest GTest::gtest_main)
 target_compile_definitions(granjet_tests PRIVATE
