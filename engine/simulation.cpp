@@ -439,8 +439,7 @@ void Simulation::run_step() {
   // Planned at a rebuild; again whenever the lists changed under it (a restore, a test's mutation).
   if (split_threads_ != T || split_slots_.back() != ps_.n_active() || split_pairs_.back() != pl_.size()) plan_splits(T);
   if (!xyz4_valid_) refresh_xyz4();
-#pragma omp parallel num_threads(T)
-  {
+  auto body = [&]() {
     const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
     if (t == 0) threads_in_step_ = nt;
     ThreadScratch& sc = scratch_[t];
@@ -506,6 +505,16 @@ void Simulation::run_step() {
     }
     if (!failure && nr > 0)
       kernels::ab2_drift<B>(ps_.z.data(), -1.0, derived_.contact.dt, na + nr * t / nt, na + nr * (t + 1) / nt);
+  };
+  if (T > 1 || omp_in_parallel()) {
+#pragma omp parallel num_threads(T)
+    body();
+  } else {
+    // One thread: no team at all. A team of one still makes libgomp wake
+    // its barrier's futex at the region's barriers and at its end, ~2
+    // system calls per step (~3% of a 1-thread run on this VM, strace -c);
+    // the barriers in body() find no team and return at once.
+    body();
   }
   if (failure) std::rethrow_exception(failure);
   if (!observed) {
