@@ -161,14 +161,15 @@ TEST(EndToEnd, InterruptedRunResumesToTheSameDatasets) {
   const auto ref = dir / "ref.h5";
   const std::string jet = kSmallJet + "--threads 1 --set jet.grains=600 --set run.t_max=200 ";
   ASSERT_EQ(run(jet + "--output " + ref).status, 0);
-  // Interrupt with SIGINT once a checkpoint exists, then rerun the same command.
+  // Interrupted as by SIGINT at a fixed step (t = 60), after several
+  // checkpoints, then the same command rerun. A real signal after 1 s raced
+  // the engine, which now finishes first (the signal path has its own tests
+  // in tests/reliability/signal_test.cpp).
   const auto out = dir / "res.h5";
   const std::string args = jet + "--set output.checkpoint_every=5 --output " + out;
-  const std::string cmd = "timeout --preserve-status -s INT 1 " + std::string(GRANJET_BINARY) + " " + args + " >/dev/null 2>&1";
+  const std::string cmd = "GRANJET_INTERRUPT_AT_STEP=30000 " + std::string(GRANJET_BINARY) + " " + args + " >/dev/null 2>&1";
   const int st = std::system(cmd.c_str());
-  const int code = WEXITSTATUS(st);
-  if (code == 0) GTEST_SKIP() << "the run finished before the signal; machine too fast for this test";
-  ASSERT_EQ(code, 130);
+  ASSERT_EQ(WEXITSTATUS(st), 130);
   auto s = File::open_read(out).attr_string("status");
   EXPECT_EQ(s, "interrupted");
   ASSERT_TRUE(fs::exists(out + ".ckpt"));
