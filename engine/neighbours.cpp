@@ -243,7 +243,6 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
                                           {-1, 1, 1}, {0, 1, 1},  {1, 1, 1}};
   const std::size_t nc = cell_key_.size();
   if (thread_pairs_.size() < std::size_t(threads)) thread_pairs_.resize(std::size_t(threads));
-  const kernels::SearchItems items{item_x_.data(), item_y_.data(), item_z_.data(), cell_slots_.data(), item_id_.data()};
   // Cells split into ranges of about equal particle counts; each thread's
   // pairs in cell order, concatenated in range order: the serial order.
   int used = 1;
@@ -270,7 +269,7 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
         oi = tp.i.data(), oj = tp.j.data(), cap = tp.i.size();
       }
     };
-    const kernels::SearchItems it = items;
+    const kernels::SearchItems it{item_x_.data(), item_y_.data(), item_z_.data(), cell_slots_.data(), item_id_.data()};
     const std::uint32_t *start = cell_start_.data(), *range = cell_range_.data(), *dense = dense_.data();
     const std::uint32_t *ccx = cell_cx_.data(), *ccy = cell_cy_.data(), *ccz = cell_cz_.data();
     const std::int64_t d0 = dims_[0], d1 = dims_[1], d2 = dims_[2];
