@@ -3,6 +3,7 @@
 #include "engine/neighbours.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 
@@ -150,11 +151,7 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
     for (int a = 0; a < 3; ++a) c[a] = std::uint32_t((xyz[a][s] - origin_[a]) / cell);
     items_.push_back({kernels::morton3(c[0], c[1], c[2]), ps.id[s], std::uint32_t(s)});
   }
-  // Stable by (Morton code, id): ties broken by id, so the order never
-  // depends on the previous one.
-  std::sort(items_.begin(), items_.end(), [](const Item& a, const Item& b) {
-    return a.key != b.key ? a.key < b.key : a.id < b.id;
-  });
+  sort_items();
 
   // Grain permutation (dead grains dropped) and the new slot of every item.
   order_.clear();
@@ -202,14 +199,18 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
   constexpr std::uint64_t kDenseCells = std::uint64_t(1) << 21;
   for (const std::uint32_t u : dense_used_) dense_[u] = 0;
   dense_used_.clear();
-  const std::uint64_t positions = std::uint64_t(dims_[0]) * dims_[1] * dims_[2];
+  // The dense grid has one more empty layer of positions on every side, so
+  // that each of a cell's 26 neighbours is at a fixed offset of its index
+  // (build_pairs), whatever the rounding at the grid's edges.
+  const std::uint64_t positions = std::uint64_t(dims_[0] + 2) * (dims_[1] + 2) * (dims_[2] + 2);
   use_dense_ = positions <= kDenseCells;
   if (use_dense_) {
     if (dense_.size() < positions) dense_.resize(positions, 0);
+    const std::uint32_t p0 = dims_[0] + 2, p1 = dims_[1] + 2;
     for (std::size_t c = 0; c < cell_key_.size(); ++c) {
-      const std::uint32_t u = (cell_cz_[c] * dims_[1] + cell_cy_[c]) * dims_[0] + cell_cx_[c];
+      const std::uint32_t u = ((cell_cz_[c] + 1) * p1 + cell_cy_[c] + 1) * p0 + cell_cx_[c] + 1;
       dense_[u] = std::uint32_t(c) + 1;
-      dense_used_.push_back(u);
+      dense_used_.push_back(u);  // cell c's position: dense_used_[c]
     }
     return;
   }
@@ -222,6 +223,44 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
     hash_keys_[h] = cell_key_[c];
     hash_vals_[h] = std::uint32_t(c);
   }
+}
+
+// By (Morton code, id): ties broken by id, so the order never depends on the
+// previous one. (code, id) is unique, so an LSD radix sort of code << b | id
+// (b = the ids' bits) over its significant bits gives std::sort's order,
+// in O(n): 3 passes for the impact flow's ~33 bits, against ~n log n
+// comparisons (~7% of a rebuild).
+void Neighbours::sort_items() {
+  std::uint64_t key_max = 0;
+  std::uint32_t id_max = 0;
+  for (const Item& it : items_) key_max = std::max(key_max, it.key), id_max = std::max(id_max, it.id);
+  const int id_bits = std::bit_width(id_max), bits = id_bits + std::bit_width(key_max);
+  if (bits > 64) {
+    std::sort(items_.begin(), items_.end(), [](const Item& a, const Item& b) {
+      return a.key != b.key ? a.key < b.key : a.id < b.id;
+    });
+    return;
+  }
+  constexpr int kDigit = 11;
+  constexpr std::size_t kBuckets = std::size_t(1) << kDigit;
+  const int passes = (bits + kDigit - 1) / kDigit;
+  for (Item& it : items_) it.key = it.key << id_bits | it.id;
+  radix_count_.assign(kBuckets * std::size_t(passes), 0);
+  for (const Item& it : items_)
+    for (int d = 0; d < passes; ++d) ++radix_count_[std::size_t(d) * kBuckets + (it.key >> (kDigit * d) & (kBuckets - 1))];
+  radix_items_.resize(items_.size());
+  for (int d = 0; d < passes; ++d) {
+    std::uint32_t* c = radix_count_.data() + std::size_t(d) * kBuckets;
+    std::uint32_t sum = 0;
+    for (std::size_t b = 0; b < kBuckets; ++b) {
+      const std::uint32_t k = c[b];
+      c[b] = sum;
+      sum += k;
+    }
+    for (const Item& it : items_) radix_items_[c[it.key >> (kDigit * d) & (kBuckets - 1)]++] = it;
+    items_.swap(radix_items_);
+  }
+  for (Item& it : items_) it.key >>= id_bits;
 }
 
 std::uint32_t Neighbours::find_cell(std::uint64_t key) const {
@@ -272,14 +311,14 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
     const kernels::SearchItems it{item_x_.data(), item_y_.data(), item_z_.data(), cell_slots_.data(), item_id_.data()};
     const std::uint32_t *start = cell_start_.data(), *range = cell_range_.data(), *dense = dense_.data();
     const std::uint32_t *ccx = cell_cx_.data(), *ccy = cell_cy_.data(), *ccz = cell_cz_.data();
-    const std::int64_t d0 = dims_[0], d1 = dims_[1], d2 = dims_[2];
     const bool use_dense = use_dense_;
+    // Offsets of the forward neighbours in the padded dense grid.
+    const std::int64_t p0 = std::int64_t(dims_[0]) + 2, p1 = std::int64_t(dims_[1]) + 2;
+    std::int64_t offset[13];
+    for (int o = 0; o < 13; ++o) offset[o] = (kForward[o][2] * p1 + kForward[o][1]) * p0 + kForward[o][0];
+    const std::uint32_t* cell_u = dense_used_.data();
     // The cell at a grid position (1 + its index), 0 outside the grid or empty.
-    auto lookup = [&](std::int64_t cx, std::int64_t cy, std::int64_t cz) -> std::uint32_t {
-      if (use_dense) {
-        const bool in = cx >= 0 && cy >= 0 && cz >= 0 && cx < d0 && cy < d1 && cz < d2;
-        return in ? dense[(cz * d1 + cy) * d0 + cx] : 0;
-      }
+    auto hashed = [&](std::int64_t cx, std::int64_t cy, std::int64_t cz) -> std::uint32_t {
       if (cx < 0 || cy < 0 || cz < 0) return 0;
       const std::uint32_t c = find_cell(kernels::morton3(std::uint32_t(cx), std::uint32_t(cy), std::uint32_t(cz)));
       return c == std::numeric_limits<std::uint32_t>::max() ? 0 : c + 1;
@@ -287,10 +326,18 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
     std::uint32_t e0[13], e1[13];
     for (std::size_t c = c_begin; c < c_end; ++c) {
       const std::uint32_t b0 = start[c], b1 = start[c + 1];
-      for (int o = 0; o < 13; ++o) {
-        const std::uint32_t k = lookup(std::int64_t(ccx[c]) + kForward[o][0], std::int64_t(ccy[c]) + kForward[o][1],
-                                       std::int64_t(ccz[c]) + kForward[o][2]);
-        e0[o] = range[k], e1[o] = range[k + 1];
+      if (use_dense) {
+        const std::uint32_t* here = dense + cell_u[c];
+        for (int o = 0; o < 13; ++o) {
+          const std::uint32_t k = here[offset[o]];
+          e0[o] = range[k], e1[o] = range[k + 1];
+        }
+      } else {
+        for (int o = 0; o < 13; ++o) {
+          const std::uint32_t k = hashed(std::int64_t(ccx[c]) + kForward[o][0], std::int64_t(ccy[c]) + kForward[o][1],
+                                         std::int64_t(ccz[c]) + kForward[o][2]);
+          e0[o] = range[k], e1[o] = range[k + 1];
+        }
       }
       auto probe = [&](std::uint32_t u) {
         return kernels::SearchProbe{it.x[u], it.y[u], it.z[u], it.slot[u], it.id[u], it.slot[u] < n_wall};

@@ -62,6 +62,7 @@ class Neighbours {
 
  private:
   void sort_and_bin(ParticleStore& ps, int threads);
+  void sort_items();
   void build_pairs(const ParticleStore& ps, PairList& pl, int threads);
   std::uint32_t find_cell(std::uint64_t key) const;
 
@@ -73,7 +74,8 @@ class Neighbours {
     std::uint64_t key;
     std::uint32_t id, slot;
   };
-  std::vector<Item> items_;
+  std::vector<Item> items_, radix_items_;
+  std::vector<std::uint32_t> radix_count_;
   std::vector<std::uint32_t> order_;
   std::vector<std::uint64_t> inc_keys_;  // build_incidences: partner id << 32 | entry
   std::vector<std::uint32_t> inc_cursor_;  // build_incidences: per thread and slot

@@ -42,6 +42,15 @@ void ParticleStore::permute_grains(std::span<const std::uint32_t> order, std::si
   threads = std::max(1, threads);
   if (scratch_.size() < std::size_t(threads)) scratch_.resize(std::size_t(threads));
   const std::int64_t nf = std::int64_t(n_fields);
+  // The tail moves down by the grains dropped. Only its positions and their
+  // references vary along it (the rigid jet's lattice state, see the
+  // header): every other field needs only the slots that were not tail
+  // before, [n_wall + m, tail_from), set to the tail's value. The whole
+  // tail's 29 fields were ~2 MB of copies per rebuild early in a run.
+  const auto varies = [this](const StaggeredArray* a) {
+    return a == &x || a == &y || a == &z || a == &x_ref || a == &y_ref || a == &z_ref || a == &rigid_slack;
+  };
+  const std::size_t tail_to = n_wall + m;
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (std::int64_t f = 0; f < nf; ++f) {
     std::vector<double>& scratch = scratch_[std::size_t(omp_get_thread_num())];
@@ -50,7 +59,12 @@ void ParticleStore::permute_grains(std::span<const std::uint32_t> order, std::si
     double* g = a.data() + n_wall;
     for (std::size_t k = 0; k < m; ++k) scratch[k] = g[order[k]];
     std::copy(scratch.begin(), scratch.end(), g);
-    if (n_wall + m != tail_from) std::copy(a.data() + tail_from, a.data() + tail_from + tail, g + m);
+    if (tail > 0 && tail_to != tail_from) {
+      if (varies(&a))
+        std::copy(a.data() + tail_from, a.data() + tail_from + tail, a.data() + tail_to);
+      else
+        std::fill(a.data() + tail_to, a.data() + std::min(tail_from, tail_to + tail), a.data()[tail_from]);
+    }
     a.resize(n_wall + m + tail);
   }
   scratch_id_.resize(m);
@@ -61,9 +75,9 @@ void ParticleStore::permute_grains(std::span<const std::uint32_t> order, std::si
   }
   std::copy(scratch_id_.begin(), scratch_id_.end(), id.begin() + std::ptrdiff_t(n_wall));
   std::copy(scratch_alive_.begin(), scratch_alive_.end(), alive.begin() + std::ptrdiff_t(n_wall));
-  if (n_wall + m != tail_from) {
-    std::copy(id.begin() + std::ptrdiff_t(tail_from), id.end(), id.begin() + std::ptrdiff_t(n_wall + m));
-    std::copy(alive.begin() + std::ptrdiff_t(tail_from), alive.end(), alive.begin() + std::ptrdiff_t(n_wall + m));
+  if (tail > 0 && tail_to != tail_from) {
+    std::copy(id.begin() + std::ptrdiff_t(tail_from), id.end(), id.begin() + std::ptrdiff_t(tail_to));
+    std::copy(alive.begin() + std::ptrdiff_t(tail_from), alive.end(), alive.begin() + std::ptrdiff_t(tail_to));
   }
   id.resize(n_wall + m + tail);
   alive.resize(n_wall + m + tail);

@@ -69,7 +69,10 @@ struct ParticleStore {
 
   /// Applies a permutation of grain slots: new slot n_wall + k takes old
   /// slot n_wall + order[k]; order may be shorter than n_grain_slots()
-  /// (compaction). The last `tail` slots are kept, in order, after them.
+  /// (compaction). The last `tail` slots are kept, in order, after them;
+  /// they must agree in every field but x, y, z, x_ref, y_ref, z_ref and
+  /// rigid_slack (the rigid jet's lattice state: n_rigid), which alone move
+  /// with them.
   /// `threads` > 1 permutes that many fields at once (OpenMP).
   void permute_grains(std::span<const std::uint32_t> order, std::size_t tail = 0, int threads = 1);
 

@@ -21,6 +21,7 @@
 #include "engine/neighbours.hpp"
 #include "engine/simulation.hpp"
 #include "engine/target.hpp"
+#include "kernels/morton.hpp"
 #include "tests/scenes/scenes.hpp"
 
 namespace granjet {
@@ -173,6 +174,91 @@ TEST(PairList, SortIsIndependentOfThePreviousSlotOrder) {
   EXPECT_EQ(pa.i, pi);
   EXPECT_EQ(pa.j, pj);
   expect_valid_pair_list(a, pa, 0.3, "rebuilt after sorting");
+}
+
+// The grain slots after a rebuild, in the order the test derives from the
+// positions: ascending (Morton code of the cell, id), the grid's origin one
+// cell below the lowest live particle (Neighbours::sort_and_bin).
+void expect_morton_then_id_order(const ParticleStore& ps, double cell, const char* what) {
+  double lo[3] = {1e300, 1e300, 1e300};
+  const StaggeredArray* xyz[3] = {&ps.x, &ps.y, &ps.z};
+  for (std::size_t s = 0; s < ps.size(); ++s)
+    for (int a = 0; a < 3; ++a)
+      if (ps.alive[s]) lo[a] = std::min(lo[a], (*xyz[a])[s]);
+  auto key = [&](std::size_t s) {
+    std::uint32_t c[3];
+    for (int a = 0; a < 3; ++a) c[a] = std::uint32_t(((*xyz[a])[s] - (lo[a] - cell)) / cell);
+    return std::pair{kernels::morton3(c[0], c[1], c[2]), ps.id[s]};
+  };
+  std::size_t shared_cells = 0;
+  for (std::size_t s = ps.n_wall + 1; s < ps.size(); ++s) {
+    ASSERT_LT(key(s - 1), key(s)) << what << ": slots " << s - 1 << " and " << s;
+    shared_cells += key(s - 1).first == key(s).first;
+  }
+  EXPECT_GT(shared_cells, 10u) << what << ": too few cells with two grains to test the ties";
+}
+
+TEST(PairList, SlotsFollowTheMortonCodeThenTheId) {
+  // A dense cluster (many cells hold several grains, so the ids decide), and
+  // the same with four grains far out on each axis: a code of ~60 bits,
+  // which with the ids' bits takes the comparison sort instead of the radix
+  // sort.
+  auto pts = random_grains(3000, 9.0, 11);
+  for (int pass = 0; pass < 2; ++pass) {
+    ParticleStore ps = make_store(build_target(3.0).r0, pts, 12);
+    PairList pl;
+    Neighbours nb(1.0, 0.3);
+    nb.rebuild(ps, pl);
+    expect_morton_then_id_order(ps, 1.3, pass == 0 ? "cluster" : "cluster and far grains");
+    expect_valid_pair_list(ps, pl, 0.3, pass == 0 ? "cluster" : "cluster and far grains");
+    // Nudged by less than a cell: the next rebuild starts from a nearly sorted order.
+    for (std::size_t s = ps.n_wall; s < ps.size(); ++s) ps.x[s] += 0.4 * std::sin(double(s)), ps.z[s] -= 0.3;
+    nb.rebuild(ps, pl);
+    expect_morton_then_id_order(ps, 1.3, "nudged");
+    pts.push_back({1.2e6, 0.0, 0.0}), pts.push_back({0.0, 1.2e6, 0.0}), pts.push_back({0.0, 0.0, 1.2e6});
+    pts.push_back({-1.0e6, -1.0e6, -1.0e6});
+  }
+}
+
+TEST(ParticleStore, CompactionMovesTheRigidTailWithItsLatticeState) {
+  // permute_grains with a tail (the rigid jet): grains dropped in front of
+  // it, the tail's positions and references move, its lattice state (the
+  // same in every tail slot) is there in every tail slot after the move.
+  ParticleStore ps;
+  ps.n_wall = 2;
+  const std::size_t grains = 40, tail = 25;
+  ps.resize(ps.n_wall + grains + tail);
+  ps.n_rigid = tail;
+  for (std::size_t s = 0; s < ps.size(); ++s) {
+    ps.id[s] = std::uint32_t(1000 - s);
+    std::size_t k = 0;
+    ps.for_each_double_field([&](StaggeredArray& a) { a[s] = double(s) + 0.01 * double(k++); });
+  }
+  const std::size_t tail_from = ps.size() - tail;
+  for (std::size_t s = tail_from; s < ps.size(); ++s) {  // the lattice state
+    ps.vx[s] = ps.vy[s] = 0.0, ps.vz[s] = -1.0, ps.wx[s] = ps.wy[s] = ps.wz[s] = 0.0;
+    ps.fx[s] = ps.fy[s] = ps.fz[s] = ps.tx[s] = ps.ty[s] = ps.tz[s] = 0.0;
+    ps.vx_prev[s] = ps.vy_prev[s] = 0.0, ps.vz_prev[s] = -1.0;
+    ps.ax_prev[s] = ps.ay_prev[s] = ps.az_prev[s] = ps.alx_prev[s] = ps.aly_prev[s] = ps.alz_prev[s] = 0.0;
+  }
+  ParticleStore before = ps;
+  for (std::size_t kept : {grains, grains - 7, std::size_t(3)}) {  // no move, a short move, a move past the tail's length
+    ParticleStore p = before;
+    std::vector<std::uint32_t> order;
+    for (std::size_t k = 0; k < kept; ++k) order.push_back(std::uint32_t((7 * k + 3) % grains));  // distinct
+    p.permute_grains(order, tail, 2);
+    ASSERT_EQ(p.size(), p.n_wall + kept + tail);
+    for (std::size_t k = 0; k < kept; ++k) EXPECT_EQ(p.id[p.n_wall + k], before.id[p.n_wall + order[k]]);
+    for (std::size_t t = 0; t < tail; ++t) {
+      const std::size_t s = p.n_wall + kept + t, o = tail_from + t;
+      EXPECT_EQ(p.id[s], before.id[o]);
+      EXPECT_EQ(p.alive[s], before.alive[o]);
+      std::vector<double> got, want;
+      p.for_each_double_field([&](StaggeredArray& a) { got.push_back(a[s]); });
+      before.for_each_double_field([&](StaggeredArray& a) { want.push_back(a[o]); });
+      EXPECT_EQ(got, want) << "kept " << kept << ", tail slot " << t;
+    }
+  }
 }
 
 TEST(PairList, EqualsBruteForceAfterGridGrowth) {
