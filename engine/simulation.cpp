@@ -277,6 +277,13 @@ void Simulation::plan_splits(int T) {
   constexpr double kSlot = 5, kWallA = 6, kInc = 3, kWallC = 6, kPair = 2.2, kTouch = 25;
   const std::size_t na = ps_.n_active(), np = pl_.size(), nw = std::min(ps_.n_wall, na);
   const std::size_t nT = std::size_t(T);
+  if (T == 1) {  // one range: nothing to balance, no pass over the pairs (~2% of a 1-thread rebuild)
+    split_anchor_.assign({0, na}), split_slots_.assign({0, na}), split_pairs_.assign({0, np});
+    split_bonds_.assign({0, bond_i_.size()});
+    for (auto& sc : scratch_) sc.meas_c = sc.meas_a = 0, sc.meas_n = 0;
+    split_threads_ = 1;
+    return;
+  }
   // The measured seconds per unit of estimate since the last plan, relative
   // to the threads' mean, smoothed over plans (a plan lasts ~60 steps).
   if (rate_threads_ != T) {
@@ -610,15 +617,14 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   if constexpr (W > 1)
     for (; p + W <= end; p += W) phase_a(T(0.0), p);
   for (; p < end; ++p) phase_a(0.0, p);
-  // check_blowup's pair tests on r and the speeds (a NaN fails them).
-  for (const std::uint32_t q : tl) {
-    const std::uint32_t i = pi[q], j = pj[q];
-    const double dx = x[i] - x[j], dy = y[i] - y[j], dz = z[i] - z[j];
+  // check_blowup's pair tests on r and the speeds (a NaN fails them), on
+  // the values the kernel's inputs are loaded from.
+  auto blowup_test = [&](std::uint32_t i, std::uint32_t j, double dx, double dy, double dz) {
     const double r2 = dx * dx + dy * dy + dz * dz;
     const double vi2 = vx[i] * vx[i] + vy[i] * vy[i] + vz[i] * vz[i];
     const double vj2 = vx[j] * vx[j] + vy[j] * vy[j] + vz[j] * vz[j];
-    suspect = suspect || !(r2 >= r2_min && vi2 <= v2_max && vj2 <= v2_max);
-  }
+    return !(r2 >= r2_min && vi2 <= v2_max && vj2 <= v2_max);
+  };
   const std::size_t nc = tl.size();
   const std::uint32_t* tp = tl.data();
   std::size_t k = 0;
@@ -629,6 +635,7 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
       for (std::size_t l = 0; l < W; ++l) {
         const std::uint32_t p = tp[k + l], i = pi[p], j = pj[p];
         in[0][l] = x[i] - x[j], in[1][l] = y[i] - y[j], in[2][l] = z[i] - z[j];
+        suspect = blowup_test(i, j, in[0][l], in[1][l], in[2][l]) || suspect;
         in[3][l] = vx[i] - vx[j], in[4][l] = vy[i] - vy[j], in[5][l] = vz[i] - vz[j];
         in[6][l] = wx[i] + wx[j], in[7][l] = wy[i] + wy[j], in[8][l] = wz[i] + wz[j];
         in[9][l] = pl_.dtx[p], in[10][l] = pl_.dty[p], in[11][l] = pl_.dtz[p];
@@ -652,6 +659,7 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   }
   for (; k < nc; ++k) {
     const std::uint32_t p = tp[k], i = pi[p], j = pj[p];
+    suspect = blowup_test(i, j, x[i] - x[j], y[i] - y[j], z[i] - z[j]) || suspect;
     kernels::PairState<double> s{{x[i] - x[j], y[i] - y[j], z[i] - z[j]},
                                  {vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]},
                                  {wx[i] + wx[j], wy[i] + wy[j], wz[i] + wz[j]}};
