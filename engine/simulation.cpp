@@ -5,6 +5,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <numeric>
 #include <cmath>
 #include <cstdlib>
 #include <exception>
@@ -170,7 +171,7 @@ void Simulation::restore_counters(std::int64_t step, bool first_step, std::int64
   step_ = step;
   first_step_ = first_step;
   grains_alive_ = grains_alive;
-  rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = false;
+  rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = false;
 }
 
 void Simulation::refresh_xyz4() {
@@ -214,12 +215,27 @@ bool Simulation::lattice_state(std::size_t s) const {
 // rho >= R_rigid + reach cannot be within reach, and otherwise the vertical
 // gap bounds the distance. The plane z_min counts as such a particle (rigid
 // grains are released before they could be removed).
+// max x^2 + y^2 over the rigid tail. The tail only loses grains at its front
+// and its x, y never change, so the maxima over its last m slots, computed
+// once, give it at every rebuild (a pass over ~12,000 rigid grains, twice
+// per rebuild, before).
+double Simulation::rigid_radius2() {
+  const std::size_t n = ps_.size(), nr = ps_.n_rigid;
+  if (!tail_r2_valid_ || tail_r2_back_.size() < nr + 1) {
+    tail_r2_back_.assign(nr + 1, 0.0);
+    for (std::size_t m = 1; m <= nr; ++m) {
+      const std::size_t s = n - m;
+      tail_r2_back_[m] = std::max(tail_r2_back_[m - 1], ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s]);
+    }
+    tail_r2_valid_ = true;
+  }
+  return tail_r2_back_[nr];
+}
+
 void Simulation::release_rigid() {
-  const std::size_t na = ps_.n_active(), n = ps_.size();
+  const std::size_t na = ps_.n_active();
   const double reach = kDiameter + 0.5 * nb_.skin() + kRigidMargin;
-  double r_rigid2 = 0;
-  for (std::size_t s = na; s < n; ++s) r_rigid2 = std::max(r_rigid2, ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s]);
-  const double rho_lim = std::sqrt(r_rigid2) + reach;
+  const double rho_lim = std::sqrt(rigid_radius2()) + reach;
   double z_top = derived_.z_min;
   for (std::size_t s = 0; s < na; ++s) {
     if (!ps_.alive[s] || ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s] >= rho_lim * rho_lim) continue;
@@ -238,11 +254,9 @@ void Simulation::release_rigid() {
 // step before its position can (AB2 moves x with the previous velocities).
 void Simulation::set_rigid_slack() {
   if (ps_.n_rigid == 0) return;
-  const std::size_t na = ps_.n_active(), n = ps_.size();
+  const std::size_t na = ps_.n_active();
   const double reach = kDiameter + 0.5 * nb_.skin() + kRigidMargin;
-  double r_rigid2 = 0;
-  for (std::size_t s = na; s < n; ++s) r_rigid2 = std::max(r_rigid2, ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s]);
-  const double r_rigid = std::sqrt(r_rigid2), z_rigid = ps_.z[na];
+  const double r_rigid = std::sqrt(rigid_radius2()), z_rigid = ps_.z[na];
   for (std::size_t s = 0; s < na; ++s) {
     const double g = std::max(z_rigid - ps_.z[s], std::sqrt(ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s]) - r_rigid);
     const double slack = g - kDiameter - kRigidMargin;
@@ -309,8 +323,11 @@ void Simulation::plan_splits(int T) {
   cost_c_.assign(na, 0.0);
   cost_a_.assign(na, kSlot);
   for (std::size_t s = 0; s < nw; ++s) cost_c_[s] += kWallC, cost_a_[s] += kWallA;
+  anchored_.assign(na, 0);
   for (std::size_t p = 0; p < np; ++p) {
-    cost_c_[std::max(pl_.i[p], pl_.j[p])] += kPair + (pl_.touch[p] ? kTouch : 0.0);
+    const std::uint32_t anchor = std::max(pl_.i[p], pl_.j[p]);
+    cost_c_[anchor] += kPair + (pl_.touch[p] ? kTouch : 0.0);
+    ++anchored_[anchor];
     if (pl_.touch[p]) cost_a_[pl_.i[p]] += kInc, cost_a_[pl_.j[p]] += kInc;
   }
   // Cut `cost` so that thread t's share times rate[t] is the same for all.
@@ -339,11 +356,8 @@ void Simulation::plan_splits(int T) {
   // anchored in its contact range (the pair order follows the slot order closely).
   split_pairs_.assign(nT + 1, np);
   split_pairs_[0] = 0;
-  for (std::size_t b = 1; b < nT; ++b) {
-    std::size_t count = 0;
-    for (std::size_t p = 0; p < np; ++p) count += std::max(pl_.i[p], pl_.j[p]) < split_anchor_[b];
-    split_pairs_[b] = count;
-  }
+  for (std::size_t b = 1; b < nT; ++b)
+    split_pairs_[b] = std::accumulate(anchored_.begin(), anchored_.begin() + std::ptrdiff_t(split_anchor_[b]), std::size_t(0));
   // Each thread's walls in the contact phase: their bonds (bond_i_
   // ascending: those listed under them) and their pre-checks.
   split_bonds_.assign(nT + 1, bond_i_.size());

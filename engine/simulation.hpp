@@ -115,7 +115,7 @@ class Simulation {
   // Mutable access for tests and checkpoints (invalidates the cached
   // rebuild decision: the next step recomputes it from the state).
   ParticleStore& particles_mut() {
-    rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = false;
+    rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = false;
     return ps_;
   }
   PairList& pairs_mut() {
@@ -150,6 +150,7 @@ class Simulation {
   void release_rigid();
   void set_rigid_slack();
   bool lattice_state(std::size_t s) const;
+  double rigid_radius2();
   bool rebuild_due_serial() const;
   template <class B> void run_step();
   template <class T> void contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end);
@@ -177,6 +178,8 @@ class Simulation {
   // rebuild or a mutation.
   kernels::AlignedVector<double> xyz4_;
   bool xyz4_valid_ = false;
+  std::vector<double> tail_r2_back_;  // rigid_radius2: max x^2 + y^2 over the tail's last m slots
+  bool tail_r2_valid_ = false;
   PairList pl_;
   Neighbours nb_;
   TargetLayout target_;
@@ -192,6 +195,7 @@ class Simulation {
   std::vector<std::size_t> split_anchor_, split_pairs_, split_bonds_, split_slots_;
   bool bonds_by_wall_ = false;  // bond_i_ ascending: a thread's bonds are those of its walls
   std::vector<double> cost_c_, cost_a_;        // each slot's estimated work in the two phases
+  std::vector<std::uint32_t> anchored_;  // plan_splits: pairs anchored at each slot
   std::vector<double> rate_c_, rate_a_;        // per thread: measured time per unit of estimate
   std::vector<double> planned_c_, planned_a_;  // per thread: the estimate of its range
   int rate_threads_ = 0;                                 // the T the rates were measured for
