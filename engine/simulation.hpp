@@ -111,6 +111,14 @@ class Simulation {
   /// A step runs on min(threads, active slots / n) threads (default 1,000;
   /// also the environment's GRANJET_MIN_SLOTS_PER_THREAD): 1 uses every thread.
   void set_min_slots_per_thread(std::int64_t n) { min_slots_per_thread_ = std::size_t(std::max<std::int64_t>(1, n)); }
+  /// Tests: on 2 threads, cut the contact phase's slots at fraction `contact`
+  /// of the active slots and the gather + AB2 phase's at `integrate`,
+  /// instead of the measured plan (negative: the plan). The run must not
+  /// change.
+  void set_thread_cuts_for_tests(double contact, double integrate) {
+    test_cut_c_ = contact, test_cut_a_ = integrate;
+    split_threads_ = 0;
+  }
 
   // Mutable access for tests and checkpoints (invalidates the cached
   // rebuild decision: the next step recomputes it from the state).
@@ -196,6 +204,7 @@ class Simulation {
   bool bonds_by_wall_ = false;  // bond_i_ ascending: a thread's bonds are those of its walls
   std::vector<double> cost_c_, cost_a_;        // each slot's estimated work in the two phases
   std::vector<std::uint32_t> anchored_;  // plan_splits: pairs anchored at each slot
+  double test_cut_c_ = -1, test_cut_a_ = -1;  // set_thread_cuts_for_tests
   std::vector<double> rate_c_, rate_a_;        // per thread: measured time per unit of estimate
   std::vector<double> planned_c_, planned_a_;  // per thread: the estimate of its range
   int rate_threads_ = 0;                                 // the T the rates were measured for

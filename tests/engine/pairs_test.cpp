@@ -594,5 +594,42 @@ TEST(Determinism, JetOnTargetIsBitwiseTheSameOnOneAndTwoThreadsAndEveryKernel) {
   expect_bitwise_same_runs({"jet.grains=300", "jet.z_start=1.05", "run.steps=500"}, false);
 }
 
+TEST(Determinism, ThreadCutsDoNotChangeTheRun) {
+  // The cone jet on its target (walls, bonds, grain-wall contacts) on 2
+  // threads with the two phases cut anywhere: apart from each other (so
+  // that one thread gathers the pairs the other computed), and with either
+  // thread given nothing. Every run is bitwise the 1-thread run.
+  ConfigBuilder b;
+  b.preset("cone");
+  for (const char* s : {"jet.grains=300", "jet.z_start=1.05", "run.steps=500"}) b.set(s);
+  const Config cfg = b.resolve();
+  auto run = [&](int threads, double contact, double integrate, std::int64_t* second_thread_steps) {
+    const scenes::ThreadCount count(threads);
+    Simulation sim(cfg, derive(cfg));
+    sim.set_min_slots_per_thread(1);
+    sim.set_thread_cuts_for_tests(contact, integrate);
+    sim.set_phase_timing(true);
+    for (int k = 0; k < 500; ++k) sim.step();
+    if (second_thread_steps) *second_thread_steps = sim.phase_times().size() > 1 ? sim.phase_times()[1].steps : 0;
+    const ParticleStore& ps = sim.particles();
+    std::map<std::uint32_t, std::array<double, 9>> by_id;
+    for (std::size_t s = 0; s < ps.size(); ++s)
+      if (ps.alive[s])
+        by_id[ps.id[s]] = {ps.x[s], ps.y[s], ps.z[s], ps.vx[s], ps.vy[s], ps.vz[s], ps.wx[s], ps.wy[s], ps.wz[s]};
+    std::vector<double> out;
+    for (const auto& [id, v] : by_id) out.push_back(double(id)), out.insert(out.end(), v.begin(), v.end());
+    return out;
+  };
+  const auto ref = run(1, -1, -1, nullptr);
+  const std::pair<double, double> cuts[] = {{0.0, 0.0}, {1.0, 1.0}, {0.2, 0.7}, {0.8, 0.1}, {0.0, 1.0}};
+  for (const auto& [c, a] : cuts) {
+    std::int64_t second = 0;
+    const auto st = run(2, c, a, &second);
+    EXPECT_EQ(second, 500) << "the second thread did not take part";
+    ASSERT_EQ(st.size(), ref.size()) << "cuts " << c << ", " << a;
+    EXPECT_EQ(std::memcmp(st.data(), ref.data(), st.size() * sizeof(double)), 0) << "cuts " << c << ", " << a;
+  }
+}
+
 }  // namespace
 }  // namespace granjet
