@@ -484,7 +484,7 @@ void Simulation::run_step() {
       wall_precheck<B>(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
     }
     const double a1 = clock ? omp_get_wtime() : 0.0;
-#pragma omp barrier
+    if (nt > 1) step_barrier_.wait(unsigned(nt));  // not an OpenMP barrier: engine/spin_barrier.hpp
     const double a2 = clock ? omp_get_wtime() : 0.0;
     bool suspect = false;
     for (std::size_t k = 0; k < nt; ++k) suspect = suspect || scratch_[k].suspect;
@@ -492,7 +492,7 @@ void Simulation::run_step() {
     if (first_step_) first_step_history(na + nr * t / nt, na + nr * (t + 1) / nt, store_forces(na + nr * t / nt));
     if (observe) {
       gather<B>(sb, se, nt, store_forces(sb));
-#pragma omp barrier
+      if (nt > 1) step_barrier_.wait(unsigned(nt));
 #pragma omp master
       {
         observed = true;
@@ -504,7 +504,7 @@ void Simulation::run_step() {
           failure = std::current_exception();
         }
       }
-#pragma omp barrier
+      if (nt > 1) step_barrier_.wait(unsigned(nt));
       if (!failure) integrate<B>(sc, sb, se, dz_rigid, store_forces(sb));
     } else {
       // Gather and AB2 chunk by chunk, the forces in a buffer that stays in

@@ -12,6 +12,7 @@
 #include "engine/kernel_path.hpp"
 #include "engine/neighbours.hpp"
 #include "engine/particles.hpp"
+#include "engine/spin_barrier.hpp"
 #include "engine/target.hpp"
 #include "kernels/bonds.hpp"
 #include "kernels/contact.hpp"
@@ -205,6 +206,7 @@ class Simulation {
   std::vector<double> cost_c_, cost_a_;        // each slot's estimated work in the two phases
   std::vector<std::uint32_t> anchored_;  // plan_splits: pairs anchored at each slot
   double test_cut_c_ = -1, test_cut_a_ = -1;  // set_thread_cuts_for_tests
+  SpinBarrier step_barrier_;  // the barriers inside a step's parallel region
   std::vector<double> rate_c_, rate_a_;        // per thread: measured time per unit of estimate
   std::vector<double> planned_c_, planned_a_;  // per thread: the estimate of its range
   int rate_threads_ = 0;                                 // the T the rates were measured for
