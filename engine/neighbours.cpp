@@ -229,7 +229,7 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
 // previous one. (code, id) is unique, so an LSD radix sort of code << b | id
 // (b = the ids' bits) over its significant bits gives std::sort's order,
 // in O(n): 3 passes for the impact flow's ~33 bits, against ~n log n
-// comparisons (~7% of a rebuild).
+// comparisons (11% of a 1-thread rebuild, perf/STEP.md sixth session).
 void Neighbours::sort_items() {
   std::uint64_t key_max = 0;
   std::uint32_t id_max = 0;

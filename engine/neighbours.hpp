@@ -89,8 +89,9 @@ class Neighbours {
   std::vector<std::uint32_t> hash_vals_;
   // 1 + the cell of each grid position (0: empty) when the grid is small
   // enough to hold densely (most rebuilds: an index instead of a hash probe
-  // per lookup); dense_used_ lists the entries set, to clear them at the
-  // next rebuild.
+  // per lookup); dense_used_ lists the entries set, in cell order (cell c's
+  // position is dense_used_[c], which build_pairs offsets to its
+  // neighbours), and clears them at the next rebuild.
   std::vector<std::uint32_t> dense_, dense_used_;
   struct alignas(64) ThreadPairs {
     std::vector<std::uint32_t> i, j;  // the first n entries are this thread's pairs

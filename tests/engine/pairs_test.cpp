@@ -527,15 +527,8 @@ TEST(PhaseTimes, CountEveryStepAndItemOnlyWhileSwitchedOn) {
   EXPECT_EQ(sim.phase_times()[0].steps, 0) << "switching off clears and stops the counts";
 }
 
-/// Every grain's x, v, w after `steps` steps, ordered by id.
-std::vector<double> final_state(const Config& cfg, const InitialGrains* g, int threads, std::int64_t steps) {
-  const int saved = omp_get_max_threads();
-  omp_set_num_threads(threads);
-  const Derived der = g ? scenes::derived_for_initial(cfg) : derive(cfg);
-  Simulation sim(cfg, der, g);
-  for (std::int64_t k = 0; k < steps; ++k) sim.step();
-  omp_set_num_threads(saved);
-  const ParticleStore& ps = sim.particles();
+/// Every live particle's id, x, v, w, ordered by id.
+std::vector<double> state_by_id(const ParticleStore& ps) {
   std::map<std::uint32_t, std::array<double, 9>> by_id;
   for (std::size_t s = 0; s < ps.size(); ++s)
     if (ps.alive[s])
@@ -546,6 +539,17 @@ std::vector<double> final_state(const Config& cfg, const InitialGrains* g, int t
     out.insert(out.end(), v.begin(), v.end());
   }
   return out;
+}
+
+/// Every grain's x, v, w after `steps` steps, ordered by id.
+std::vector<double> final_state(const Config& cfg, const InitialGrains* g, int threads, std::int64_t steps) {
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(threads);
+  const Derived der = g ? scenes::derived_for_initial(cfg) : derive(cfg);
+  Simulation sim(cfg, der, g);
+  for (std::int64_t k = 0; k < steps; ++k) sim.step();
+  omp_set_num_threads(saved);
+  return state_by_id(sim.particles());
 }
 
 std::vector<std::string> kernel_choices() {
@@ -611,14 +615,7 @@ TEST(Determinism, ThreadCutsDoNotChangeTheRun) {
     sim.set_phase_timing(true);
     for (int k = 0; k < 500; ++k) sim.step();
     if (second_thread_steps) *second_thread_steps = sim.phase_times().size() > 1 ? sim.phase_times()[1].steps : 0;
-    const ParticleStore& ps = sim.particles();
-    std::map<std::uint32_t, std::array<double, 9>> by_id;
-    for (std::size_t s = 0; s < ps.size(); ++s)
-      if (ps.alive[s])
-        by_id[ps.id[s]] = {ps.x[s], ps.y[s], ps.z[s], ps.vx[s], ps.vy[s], ps.vz[s], ps.wx[s], ps.wy[s], ps.wz[s]};
-    std::vector<double> out;
-    for (const auto& [id, v] : by_id) out.push_back(double(id)), out.insert(out.end(), v.begin(), v.end());
-    return out;
+    return state_by_id(sim.particles());
   };
   const auto ref = run(1, -1, -1, nullptr);
   const std::pair<double, double> cuts[] = {{0.0, 0.0}, {1.0, 1.0}, {0.2, 0.7}, {0.8, 0.1}, {0.0, 1.0}};
