@@ -5,11 +5,11 @@
 #include <omp.h>
 
 #include <algorithm>
-#include <numeric>
 #include <cmath>
 #include <cstdlib>
 #include <exception>
 #include <limits>
+#include <numeric>
 #include <utility>
 
 #include "engine/blowup.hpp"
@@ -207,14 +207,6 @@ bool Simulation::lattice_state(std::size_t s) const {
          ps_.alz_prev[s] == 0.0;
 }
 
-// Release rule (at a rebuild). A rigid grain may only ever come near a
-// particle that is not itself in rigid free flight (two lattice grains keep
-// their distance, (1 + 1e-9) d, exactly as in the full run). So release every
-// rigid grain within d + skin/2 of such a particle, conservatively: all rigid
-// grains lie at z >= z_rigid_min and rho <= R_rigid, so a particle with
-// rho >= R_rigid + reach cannot be within reach, and otherwise the vertical
-// gap bounds the distance. The plane z_min counts as such a particle (rigid
-// grains are released before they could be removed).
 // max x^2 + y^2 over the rigid tail. The tail only loses grains at its front
 // and its x, y never change, so the maxima over its last m slots, computed
 // once, give it at every rebuild (a pass over ~12,000 rigid grains, twice
@@ -232,6 +224,14 @@ double Simulation::rigid_radius2() {
   return tail_r2_back_[nr];
 }
 
+// Release rule (at a rebuild). A rigid grain may only ever come near a
+// particle that is not itself in rigid free flight (two lattice grains keep
+// their distance, (1 + 1e-9) d, exactly as in the full run). So release every
+// rigid grain within d + skin/2 of such a particle, conservatively: all rigid
+// grains lie at z >= z_rigid_min and rho <= R_rigid, so a particle with
+// rho >= R_rigid + reach cannot be within reach, and otherwise the vertical
+// gap bounds the distance. The plane z_min counts as such a particle (rigid
+// grains are released before they could be removed).
 void Simulation::release_rigid() {
   const std::size_t na = ps_.n_active();
   const double reach = kDiameter + 0.5 * nb_.skin() + kRigidMargin;
