@@ -18,21 +18,23 @@ TEST(SpinBarrier, EveryThreadSeesWhatTheOthersWroteBeforeIt) {
   constexpr int kThreads = 2, kRounds = 20000;
   SpinBarrier barrier;
   std::vector<std::int64_t> slot(kThreads * 16, -1);  // one line per thread
-  std::int64_t wrong = 0, rounds_seen = 0;
-#pragma omp parallel num_threads(kThreads) reduction(+ : wrong, rounds_seen)
+  std::int64_t wrong = 0;
+  int team = 0;
+#pragma omp parallel num_threads(kThreads) reduction(+ : wrong)
   {
     const int t = omp_get_thread_num();
     const unsigned n = unsigned(omp_get_num_threads());
+#pragma omp master
+    team = int(n);
     for (int r = 0; r < kRounds; ++r) {
       slot[std::size_t(t) * 16] = r;
       barrier.wait(n);
       for (unsigned k = 0; k < n; ++k) wrong += slot[k * 16] != r;
-      ++rounds_seen;
       barrier.wait(n);
     }
   }
+  ASSERT_EQ(team, kThreads) << "the barrier was not tested across threads";
   EXPECT_EQ(wrong, 0);
-  EXPECT_GE(rounds_seen, std::int64_t(kRounds));
 }
 
 TEST(SpinBarrier, OneThreadPassesAtOnce) {
