@@ -645,10 +645,18 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   const std::uint32_t* tp = tl.data();
   std::size_t k = 0;
   if constexpr (W > 1) {
-    alignas(64) double in[12][W];
-    alignas(64) double out[9][W];
-    for (; k + W <= nc; k += W) {
-      for (std::size_t l = 0; l < W; ++l) {
+    // Blocks of kBlock pairs: the scalar loads fill the block's inputs
+    // first, and only then does the kernel read them as vectors. Filled and
+    // read W at a time, every vector load waited for the W scalar stores
+    // just before it (no store-to-load forwarding from narrow stores into a
+    // wide load): 20 ns per touching pair against the kernel's 4.
+    constexpr std::size_t kBlock = 64;
+    static_assert(kBlock % W == 0);
+    alignas(64) double in[12][kBlock];
+    alignas(64) double out[9][kBlock];
+    for (; k + W <= nc;) {
+      const std::size_t nb = std::min(kBlock, (nc - k) / W * W);
+      for (std::size_t l = 0; l < nb; ++l) {
         const std::uint32_t p = tp[k + l], i = pi[p], j = pj[p];
         in[0][l] = x[i] - x[j], in[1][l] = y[i] - y[j], in[2][l] = z[i] - z[j];
         suspect = blowup_test(i, j, in[0][l], in[1][l], in[2][l]) || suspect;
@@ -656,21 +664,24 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
         in[6][l] = wx[i] + wx[j], in[7][l] = wy[i] + wy[j], in[8][l] = wz[i] + wz[j];
         in[9][l] = pl_.dtx[p], in[10][l] = pl_.dty[p], in[11][l] = pl_.dtz[p];
       }
-      kernels::PairState<T> s{{T::load_aligned(in[0]), T::load_aligned(in[1]), T::load_aligned(in[2])},
-                              {T::load_aligned(in[3]), T::load_aligned(in[4]), T::load_aligned(in[5])},
-                              {T::load_aligned(in[6]), T::load_aligned(in[7]), T::load_aligned(in[8])}};
-      kernels::Vec3<T> h{T::load_aligned(in[9]), T::load_aligned(in[10]), T::load_aligned(in[11])};
-      const auto f = kernels::contact_force<T>(cp_, s, h);
-      f.f.x.store_aligned(out[0]), f.f.y.store_aligned(out[1]), f.f.z.store_aligned(out[2]);
-      f.torque.x.store_aligned(out[3]), f.torque.y.store_aligned(out[4]), f.torque.z.store_aligned(out[5]);
-      h.x.store_aligned(out[6]), h.y.store_aligned(out[7]), h.z.store_aligned(out[8]);
-      for (std::size_t l = 0; l < W; ++l) {
+      for (std::size_t b = 0; b < nb; b += W) {
+        auto ld = [&](int c) { return T::load_aligned(in[c] + b); };
+        kernels::PairState<T> s{{ld(0), ld(1), ld(2)}, {ld(3), ld(4), ld(5)}, {ld(6), ld(7), ld(8)}};
+        kernels::Vec3<T> h{ld(9), ld(10), ld(11)};
+        const auto f = kernels::contact_force<T>(cp_, s, h);
+        f.f.x.store_aligned(out[0] + b), f.f.y.store_aligned(out[1] + b), f.f.z.store_aligned(out[2] + b);
+        f.torque.x.store_aligned(out[3] + b), f.torque.y.store_aligned(out[4] + b);
+        f.torque.z.store_aligned(out[5] + b);
+        h.x.store_aligned(out[6] + b), h.y.store_aligned(out[7] + b), h.z.store_aligned(out[8] + b);
+      }
+      for (std::size_t l = 0; l < nb; ++l) {
         const std::uint32_t p = tp[k + l];
         pl_.force[p] = {out[0][l], out[1][l], out[2][l], out[3][l], out[4][l], out[5][l]};
         if (cp_.mu != 0.0) pl_.dtx[p] = out[6][l], pl_.dty[p] = out[7][l], pl_.dtz[p] = out[8][l];
         // Non-finite if any of the six is (or, harmlessly, if the sum overflows).
         finite = finite && std::isfinite(out[0][l] + out[1][l] + out[2][l] + out[3][l] + out[4][l] + out[5][l]);
       }
+      k += nb;
     }
   }
   for (; k < nc; ++k) {
