@@ -18,6 +18,38 @@ set(GRANJET_SANITIZE "" CACHE STRING
     "Sanitizers for every target, as for -fsanitize= (e.g. address,undefined or thread; scripts/sanitize.sh)")
 
 find_package(OpenMP REQUIRED)
+find_package(Threads REQUIRED)
+# The OpenMP runtime. g++'s own, libgomp, enters the kernel (futex) at every
+# fork and join of a parallel region even when no thread sleeps, and a system
+# call on this VM costs several us plus the cache it disturbs (perf/STEP.md):
+# ~10% of a 2-thread run. LLVM's libomp (Debian libomp-dev) implements the
+# same GOMP entry points g++ emits and its idle threads spin for a while
+# (KMP_BLOCKTIME, 200 ms) before they sleep, so a step makes no system call.
+# "gnu" keeps libgomp (the sanitizer builds use it: TSan knows libgomp).
+set(GRANJET_OPENMP_RUNTIME "llvm" CACHE STRING "OpenMP runtime under g++: llvm (libomp, if found) or gnu (libgomp)")
+set_property(CACHE GRANJET_OPENMP_RUNTIME PROPERTY STRINGS llvm gnu)
+if(NOT GRANJET_OPENMP_RUNTIME MATCHES "^(llvm|gnu)$")
+  message(FATAL_ERROR "GRANJET_OPENMP_RUNTIME is '${GRANJET_OPENMP_RUNTIME}': allowed are llvm and gnu")
+endif()
+add_library(granjet_openmp INTERFACE)
+set(GRANJET_OPENMP_USED "the compiler's default")
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND GRANJET_OPENMP_RUNTIME STREQUAL "llvm")
+  find_library(GRANJET_LIBOMP NAMES omp PATHS /usr/lib/llvm-16/lib /usr/lib/llvm-15/lib /usr/lib/llvm-14/lib
+               NO_DEFAULT_PATH)
+  if(GRANJET_LIBOMP)
+    # -fopenmp compiles the pragmas; the link takes libomp instead of the
+    # -lgomp that -fopenmp would add there.
+    target_compile_options(granjet_openmp INTERFACE $<$<COMPILE_LANGUAGE:CXX>:-fopenmp>)
+    target_link_libraries(granjet_openmp INTERFACE ${GRANJET_LIBOMP} Threads::Threads)
+    set(GRANJET_OPENMP_USED "LLVM libomp, ${GRANJET_LIBOMP}")
+  else()
+    message(WARNING "GRANJET_OPENMP_RUNTIME=llvm but no libomp found (Debian: apt-get install libomp-dev); using libgomp")
+  endif()
+endif()
+if(GRANJET_OPENMP_USED STREQUAL "the compiler's default")
+  target_link_libraries(granjet_openmp INTERFACE OpenMP::OpenMP_CXX)
+endif()
+message(STATUS "granjet: OpenMP runtime ${GRANJET_OPENMP_USED}")
 find_package(xsimd REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
@@ -45,7 +77,7 @@ file(GLOB GRANJET_ENGINE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/engine/
 add_library(granjet_engine STATIC ${GRANJET_ENGINE_SOURCES})
 target_include_directories(granjet_engine PUBLIC ${PROJECT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
 target_compile_definitions(granjet_engine PUBLIC GRANJET_VERSION="${PROJECT_VERSION}")
-target_link_libraries(granjet_engine PUBLIC granjet_kernels OpenMP::OpenMP_CXX
+target_link_libraries(granjet_engine PUBLIC granjet_kernels granjet_openmp
   Eigen3::Eigen toml11::toml11 ${HDF5_C_LIBRARIES})
 
 # Open MPI is optional: without it `granjet ensemble` runs locally and as a job array.
@@ -58,7 +90,8 @@ endif()
 
 add_executable(granjet apps/granjet.cpp)
 target_link_libraries(granjet PRIVATE granjet_engine CLI11::CLI11)
-target_compile_definitions(granjet PRIVATE GRANJET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(granjet PRIVATE GRANJET_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           GRANJET_OPENMP_RUNTIME_NAME="${GRANJET_OPENMP_USED}")
 install(TARGETS granjet RUNTIME DESTINATION bin)
 install(PROGRAMS apps/granjet_plot.py DESTINATION share/granjet)
 install(DIRECTORY sweeps DESTINATION share/granjet)

@@ -69,6 +69,7 @@ int cmd_info(const ConfigArgs& a) {
             << xsimd::default_arch::name() << ")\n"
             << "threads       " << (cfg.run.threads > 0 ? int(cfg.run.threads) : omp_get_num_procs())
             << " (of " << omp_get_num_procs() << " cores)\n"
+            << "OpenMP        " << GRANJET_OPENMP_RUNTIME_NAME << "\n"
             << std::setprecision(6) << "preset        " << cfg.preset << "\n"
             << "config_hash   " << config_hash(cfg) << "\n"
             << "e             " << d.contact.e << "   (restitution, from k_n, eta_n)\n"

@@ -8,7 +8,7 @@ here=$(cd "$(dirname "$0")/.." && pwd)
 build=${GRANJET_BUILD_DIR:-$here/build}
 
 packages=(cmake g++ make libeigen3-dev libxsimd-dev libhdf5-dev hdf5-tools libcli11-dev libtoml11-dev
-          libgtest-dev libgmock-dev libbenchmark-dev libopenmpi-dev openmpi-bin
+          libomp-dev libgtest-dev libgmock-dev libbenchmark-dev libopenmpi-dev openmpi-bin
           python3 python3-numpy python3-matplotlib python3-h5py)
 missing=()
 for p in "${packages[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
