@@ -944,21 +944,26 @@ double Simulation::target_force_z() const {
   return f;
 }
 
+// Over the active slots, then the rigid tail at once: its grains all move
+// at (0, 0, -u0) without spin (they are never integrated), so each holds
+// m u0^2 / 2 = 1/2 and m vz = -1, and n_rigid of them exactly n_rigid / 2 and
+// -n_rigid. Summed slot by slot, the tail was ~12,000 of the ~18,000 slots
+// each sample visited (1.3% of a 1-thread run).
 double Simulation::kinetic_energy() const {
   double e = 0;
-  for (std::size_t s = ps_.n_wall; s < ps_.size(); ++s) {
+  for (std::size_t s = ps_.n_wall; s < ps_.n_active(); ++s) {
     if (!ps_.alive[s]) continue;
     e += 0.5 * kMass * (ps_.vx[s] * ps_.vx[s] + ps_.vy[s] * ps_.vy[s] + ps_.vz[s] * ps_.vz[s]) +
          0.5 * kInertia * (ps_.wx[s] * ps_.wx[s] + ps_.wy[s] * ps_.wy[s] + ps_.wz[s] * ps_.wz[s]);
   }
-  return e;
+  return e + 0.5 * kMass * double(ps_.n_rigid);
 }
 
 double Simulation::grain_momentum_z() const {
   double p = 0;
-  for (std::size_t s = ps_.n_wall; s < ps_.size(); ++s)
+  for (std::size_t s = ps_.n_wall; s < ps_.n_active(); ++s)
     if (ps_.alive[s]) p += kMass * ps_.vz[s];
-  return p;
+  return p - kMass * double(ps_.n_rigid);
 }
 
 }  // namespace granjet

@@ -115,6 +115,30 @@ TEST(RigidJet, ReleasedRunMatchesAFullRunFromTheSameState) {
   expect_same_grains(full, rigid, "1500 steps after releasing everything");
 }
 
+TEST(RigidJet, KineticEnergyAndMomentumCountTheRigidTailAsItsGrainsMove) {
+  // kinetic_energy and grain_momentum_z take the tail's share at once; the
+  // sums over every grain, slot by slot, must agree to their round-off.
+  scenes::ThreadCount one(1);
+  const Config c = small_jet(true);
+  Simulation sim(c, derive(c));
+  for (int k = 0; k < 2000; ++k) sim.step();
+  ASSERT_GT(sim.rigid_grains(), 300) << "the test needs a rigid tail";
+  ASSERT_GT(sim.contacts(), 0) << "and grains that are no longer in free flight";
+  const auto& ps = sim.particles();
+  double e = 0, p = 0, e_tail = 0;
+  for (std::size_t s = ps.n_wall; s < ps.size(); ++s) {
+    if (!ps.alive[s]) continue;
+    const double ke = 0.5 * (ps.vx[s] * ps.vx[s] + ps.vy[s] * ps.vy[s] + ps.vz[s] * ps.vz[s]) +
+                      0.5 * 0.1 * (ps.wx[s] * ps.wx[s] + ps.wy[s] * ps.wy[s] + ps.wz[s] * ps.wz[s]);
+    e += ke, p += ps.vz[s];
+    if (s >= ps.n_active()) e_tail += ke;
+  }
+  EXPECT_EQ(e_tail, 0.5 * double(sim.rigid_grains())) << "every rigid grain at (0, 0, -u0) without spin";
+  EXPECT_NEAR(sim.kinetic_energy(), e, 1e-12 * e);
+  // One grain's share of the tail (0.5, or 1 in momentum) is far outside these tolerances.
+  EXPECT_NEAR(sim.grain_momentum_z(), p, 1e-12 * std::fabs(p));
+}
+
 TEST(RigidJet, TwoThreadsAndScalarGiveTheSameRun) {
   const Config c1 = small_jet(true, {"run.t_max=8"}), cs = small_jet(true, {"run.t_max=8", "run.kernel=scalar"});
   Simulation a(c1, derive(c1)), b(c1, derive(c1)), s(cs, derive(cs));
