@@ -649,7 +649,9 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
     // first, and only then does the kernel read them as vectors. Filled and
     // read W at a time, every vector load waited for the W scalar stores
     // just before it (no store-to-load forwarding from narrow stores into a
-    // wide load): 20 ns per touching pair against the kernel's 4.
+    // wide load). This section took 20 ns per touching pair then, and takes
+    // ~16 now (TSC, 1 thread), of which the kernel is ~3 and the fill's 18
+    // scalar loads from 9 arrays most of the rest (perf/STEP.md).
     constexpr std::size_t kBlock = 64;
     static_assert(kBlock % W == 0);
     alignas(64) double in[12][kBlock];
