@@ -22,10 +22,11 @@ find_package(Threads REQUIRED)
 # The OpenMP runtime. g++'s own, libgomp, enters the kernel (futex) at every
 # fork and join of a parallel region even when no thread sleeps, and a system
 # call on this VM costs several us plus the cache it disturbs (perf/STEP.md):
-# ~10% of a 2-thread run. LLVM's libomp (Debian libomp-dev) implements the
-# same GOMP entry points g++ emits and its idle threads spin for a while
+# up to ~10% of a 2-thread run. LLVM's libomp (Debian libomp-dev) implements
+# the same GOMP entry points g++ emits and its idle threads spin for a while
 # (KMP_BLOCKTIME, 200 ms) before they sleep, so a step makes no system call.
-# "gnu" keeps libgomp (the sanitizer builds use it: TSan knows libgomp).
+# "gnu" keeps libgomp. Under clang (the TSan and fuzz builds) the compiler's
+# own runtime is libomp already.
 set(GRANJET_OPENMP_RUNTIME "llvm" CACHE STRING "OpenMP runtime under g++: llvm (libomp, if found) or gnu (libgomp)")
 set_property(CACHE GRANJET_OPENMP_RUNTIME PROPERTY STRINGS llvm gnu)
 if(NOT GRANJET_OPENMP_RUNTIME MATCHES "^(llvm|gnu)$")
