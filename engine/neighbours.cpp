@@ -144,12 +144,31 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
     dims_[a] = std::uint32_t(extent);
   }
 
-  items_.clear();
-  for (std::size_t s = 0; s < n; ++s) {
-    if (!ps.alive[s]) continue;
-    std::uint32_t c[3];
-    for (int a = 0; a < 3; ++a) c[a] = std::uint32_t((xyz[a][s] - origin_[a]) / cell);
-    items_.push_back({kernels::morton3(c[0], c[1], c[2]), ps.id[s], std::uint32_t(s)});
+  // The items of the live slots, each thread's slot range at an offset from
+  // the counts before it. Their order is immaterial: (code, id) is unique
+  // and sort_items orders by it.
+  const int T = threads > 1 && n >= 2048 ? threads : 1;
+  part_.assign(std::size_t(T) + 1, 0);
+#pragma omp parallel num_threads(T) if (T > 1)
+  {
+    const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
+    const std::size_t b = n * t / nt, e = n * (t + 1) / nt;
+    std::size_t live = 0;
+    for (std::size_t s = b; s < e; ++s) live += ps.alive[s] != 0;
+    part_[t + 1] = live;
+#pragma omp barrier
+#pragma omp single
+    {
+      for (std::size_t k = 0; k < nt; ++k) part_[k + 1] += part_[k];
+      items_.resize(part_[nt]);
+    }
+    std::size_t o = part_[t];
+    for (std::size_t s = b; s < e; ++s) {
+      if (!ps.alive[s]) continue;
+      std::uint32_t c[3];
+      for (int a = 0; a < 3; ++a) c[a] = std::uint32_t((xyz[a][s] - origin_[a]) / cell);
+      items_[o++] = {kernels::morton3(c[0], c[1], c[2]), ps.id[s], std::uint32_t(s)};
+    }
   }
   sort_items();
 
@@ -164,29 +183,47 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
 
   // Cells = runs of equal keys; the items' positions and ids packed in cell
   // order for the search (kernels/pair_search.hpp).
-  cell_slots_.resize(items_.size());
-  item_x_.resize(items_.size()), item_y_.resize(items_.size()), item_z_.resize(items_.size());
-  item_id_.resize(items_.size());
-  cell_start_.clear();
-  cell_key_.clear();
-  cell_cx_.clear();
-  cell_cy_.clear();
-  cell_cz_.clear();
-  for (std::size_t k = 0; k < items_.size(); ++k) {
-    const std::uint32_t slot = items_[k].slot;
-    cell_slots_[k] = slot;
-    item_x_[k] = ps.x[slot], item_y_[k] = ps.y[slot], item_z_[k] = ps.z[slot];
-    item_id_[k] = items_[k].id;
-    if (k == 0 || items_[k].key != items_[k - 1].key) {
-      cell_start_.push_back(std::uint32_t(k));
-      cell_key_.push_back(items_[k].key);
-      const std::uint32_t s = items_[k].slot;
-      cell_cx_.push_back(std::uint32_t((ps.x[s] - origin_[0]) / cell));
-      cell_cy_.push_back(std::uint32_t((ps.y[s] - origin_[1]) / cell));
-      cell_cz_.push_back(std::uint32_t((ps.z[s] - origin_[2]) / cell));
+  // Each thread packs an item range and finds the cells starting in it; the
+  // cells are then numbered across the ranges in order.
+  const std::size_t ni = items_.size();
+  cell_slots_.resize(ni);
+  item_x_.resize(ni), item_y_.resize(ni), item_z_.resize(ni);
+  item_id_.resize(ni);
+  auto first_of_cell = [&](std::size_t k) { return k == 0 || items_[k].key != items_[k - 1].key; };
+#pragma omp parallel num_threads(T) if (T > 1)
+  {
+    const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
+    const std::size_t b = ni * t / nt, e = ni * (t + 1) / nt;
+    std::size_t cells = 0;
+    for (std::size_t k = b; k < e; ++k) {
+      const std::uint32_t slot = items_[k].slot;
+      cell_slots_[k] = slot;
+      item_x_[k] = ps.x[slot], item_y_[k] = ps.y[slot], item_z_[k] = ps.z[slot];
+      item_id_[k] = items_[k].id;
+      cells += first_of_cell(k);
+    }
+    part_[t + 1] = cells;
+#pragma omp barrier
+#pragma omp single
+    {
+      part_[0] = 0;
+      for (std::size_t k = 0; k < nt; ++k) part_[k + 1] += part_[k];
+      const std::size_t nc = part_[nt];
+      cell_start_.resize(nc + 1), cell_key_.resize(nc);
+      cell_cx_.resize(nc), cell_cy_.resize(nc), cell_cz_.resize(nc);
+      cell_start_[nc] = std::uint32_t(ni);
+    }
+    std::size_t c = part_[t];
+    for (std::size_t k = b; k < e; ++k) {
+      if (!first_of_cell(k)) continue;
+      cell_start_[c] = std::uint32_t(k);
+      cell_key_[c] = items_[k].key;
+      cell_cx_[c] = std::uint32_t((item_x_[k] - origin_[0]) / cell);
+      cell_cy_[c] = std::uint32_t((item_y_[k] - origin_[1]) / cell);
+      cell_cz_[c] = std::uint32_t((item_z_[k] - origin_[2]) / cell);
+      ++c;
     }
   }
-  cell_start_.push_back(std::uint32_t(items_.size()));
   n_cells_ = std::int64_t(cell_key_.size());
   // Cell c + 1's items are [cell_range_[c + 1], cell_range_[c + 2]); 0 is an
   // empty cell, so that a lookup of an empty position needs no branch.
@@ -197,23 +234,32 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
   // Dense lookup when the grid has at most kDenseCells positions (a few MB),
   // else the hash of occupied cells.
   constexpr std::uint64_t kDenseCells = std::uint64_t(1) << 21;
-  for (const std::uint32_t u : dense_used_) dense_[u] = 0;
-  dense_used_.clear();
   // The dense grid has one more empty layer of positions on every side, so
   // that each of a cell's 26 neighbours is at a fixed offset of its index
   // (build_pairs), whatever the rounding at the grid's edges.
   const std::uint64_t positions = std::uint64_t(dims_[0] + 2) * (dims_[1] + 2) * (dims_[2] + 2);
-  use_dense_ = positions <= kDenseCells;
-  if (use_dense_) {
-    if (dense_.size() < positions) dense_.resize(positions, 0);
-    const std::uint32_t p0 = dims_[0] + 2, p1 = dims_[1] + 2;
-    for (std::size_t c = 0; c < cell_key_.size(); ++c) {
-      const std::uint32_t u = ((cell_cz_[c] + 1) * p1 + cell_cy_[c] + 1) * p0 + cell_cx_[c] + 1;
-      dense_[u] = std::uint32_t(c) + 1;
-      dense_used_.push_back(u);  // cell c's position: dense_used_[c]
-    }
-    return;
+  const bool dense = positions <= kDenseCells;
+  if (dense && dense_.size() < positions) dense_.resize(positions, 0);
+  const std::size_t nc = cell_key_.size(), used = dense_used_.size();
+  const std::uint32_t p0 = dims_[0] + 2, p1 = dims_[1] + 2;
+  // The last rebuild's entries cleared, then this one's set (cell c's
+  // position is dense_used_[c]).
+#pragma omp parallel num_threads(T) if (T > 1)
+  {
+    const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
+    for (std::size_t k = used * t / nt; k < used * (t + 1) / nt; ++k) dense_[dense_used_[k]] = 0;
+#pragma omp barrier
+#pragma omp single
+    dense_used_.resize(dense ? nc : 0);
+    if (dense)
+      for (std::size_t c = nc * t / nt; c < nc * (t + 1) / nt; ++c) {
+        const std::uint32_t u = ((cell_cz_[c] + 1) * p1 + cell_cy_[c] + 1) * p0 + cell_cx_[c] + 1;
+        dense_[u] = std::uint32_t(c) + 1;
+        dense_used_[c] = u;
+      }
   }
+  use_dense_ = dense;
+  if (use_dense_) return;
   hash_keys_.assign(table_size_for(cell_key_.size()), kEmpty);
   hash_vals_.resize(hash_keys_.size());
   const std::size_t mask = hash_keys_.size() - 1;

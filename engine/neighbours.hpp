@@ -75,6 +75,7 @@ class Neighbours {
     std::uint32_t id, slot;
   };
   std::vector<Item> items_, radix_items_;
+  std::vector<std::size_t> part_;  // sort_and_bin: per-thread counts, then offsets
   std::vector<std::uint32_t> radix_count_;
   std::vector<std::uint32_t> order_;
   std::vector<std::uint64_t> inc_keys_;  // build_incidences: partner id << 32 | entry

@@ -174,10 +174,11 @@ void Simulation::restore_counters(std::int64_t step, bool first_step, std::int64
   rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = false;
 }
 
-void Simulation::refresh_xyz4() {
-  const std::size_t na = ps_.n_active();
+void Simulation::refresh_xyz4(int threads) {
+  const std::int64_t na = std::int64_t(ps_.n_active());
   xyz4_.resize(4 * ps_.size());
-  for (std::size_t s = 0; s < na; ++s) kernels::store_xyz4(xyz4_.data() + 4 * s, ps_.x[s], ps_.y[s], ps_.z[s]);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
+  for (std::int64_t s = 0; s < na; ++s) kernels::store_xyz4(xyz4_.data() + 4 * s, ps_.x[s], ps_.y[s], ps_.z[s]);
   xyz4_valid_ = true;
 }
 
@@ -232,14 +233,15 @@ double Simulation::rigid_radius2() {
 // rho >= R_rigid + reach cannot be within reach, and otherwise the vertical
 // gap bounds the distance. The plane z_min counts as such a particle (rigid
 // grains are released before they could be removed).
-void Simulation::release_rigid() {
-  const std::size_t na = ps_.n_active();
+void Simulation::release_rigid(int threads) {
+  const std::int64_t na = std::int64_t(ps_.n_active());
   const double reach = kDiameter + 0.5 * nb_.skin() + kRigidMargin;
   const double rho_lim = std::sqrt(rigid_radius2()) + reach;
-  double z_top = derived_.z_min;
-  for (std::size_t s = 0; s < na; ++s) {
+  double z_top = derived_.z_min;  // a maximum: the same whatever the threads' ranges
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1) reduction(max : z_top)
+  for (std::int64_t s = 0; s < na; ++s) {
     if (!ps_.alive[s] || ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s] >= rho_lim * rho_lim) continue;
-    if (ps_.z[s] > z_top && !lattice_state(s)) z_top = ps_.z[s];
+    if (ps_.z[s] > z_top && !lattice_state(std::size_t(s))) z_top = ps_.z[s];
   }
   const double z_lim = z_top + reach;
   std::size_t k = 0;
@@ -252,11 +254,12 @@ void Simulation::release_rigid() {
 // its distance to every rigid grain; a lattice grain closer than reach is
 // flagged (< 0): due as soon as it leaves rigid free flight, which it does one
 // step before its position can (AB2 moves x with the previous velocities).
-void Simulation::set_rigid_slack() {
+void Simulation::set_rigid_slack(int threads) {
   if (ps_.n_rigid == 0) return;
   const std::size_t na = ps_.n_active();
   const double reach = kDiameter + 0.5 * nb_.skin() + kRigidMargin;
   const double r_rigid = std::sqrt(rigid_radius2()), z_rigid = ps_.z[na];
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (std::size_t s = 0; s < na; ++s) {
     const double g = std::max(z_rigid - ps_.z[s], std::sqrt(ps_.x[s] * ps_.x[s] + ps_.y[s] * ps_.y[s]) - r_rigid);
     const double slack = g - kDiameter - kRigidMargin;
@@ -265,10 +268,12 @@ void Simulation::set_rigid_slack() {
 }
 
 void Simulation::rebuild() {
-  if (rigid_jet_ && ps_.n_rigid > 0) release_rigid();
-  nb_.rebuild(ps_, pl_, std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_))));
-  set_rigid_slack();
-  xyz4_valid_ = false;
+  // As many threads as a step takes (the release adds active slots).
+  if (rigid_jet_ && ps_.n_rigid > 0) release_rigid(step_threads());
+  const int T = step_threads();
+  nb_.rebuild(ps_, pl_, T);
+  set_rigid_slack(T);
+  refresh_xyz4(T);
   ++pairs_epoch_;
   rebuild_pending_ = false;
   split_threads_ = 0;  // plan the thread ranges again for the new lists
@@ -427,14 +432,18 @@ void Simulation::step() {
 // of work at 2 cores): contacts and bonds over pair ranges | barrier | gather
 // over slot ranges | [barrier, observer on the master thread, barrier] | AB2
 // with the removal and rebuild checks over the same slot ranges.
+// Threads only where they pay: below ~1,000 active slots per thread the
+// fork, join and barrier (~5 us at 2 cores, MACHINE.md) cost more than the
+// work they split. 2,500 until the fifth session; 1,000 made the impact
+// window t = 20..70 7% faster on 2 threads (perf/STEP.md). The results do
+// not depend on the thread count.
+int Simulation::step_threads() const {
+  return std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_)));
+}
+
 template <class B>
 void Simulation::run_step() {
-  // Threads only where they pay: below ~1,000 active slots per thread the
-  // fork, join and barrier (~5 us at 2 cores, MACHINE.md) cost more than the
-  // work they split. 2,500 until the fifth session; 1,000 made the impact
-  // window t = 20..70 7% faster on 2 threads (perf/STEP.md). The results
-  // do not depend on the thread count.
-  const int T = std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_)));
+  const int T = step_threads();
   if (scratch_.size() < std::size_t(T)) scratch_.resize(std::size_t(T));  // grows once; entries past T idle
   if (phase_timing_ && phases_.size() < std::size_t(T)) phases_.resize(std::size_t(T));
   const bool timing = phase_timing_;

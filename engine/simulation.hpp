@@ -156,11 +156,12 @@ class Simulation {
   void rebuild();
   void plan_splits(int T);
   void collect_touching(std::size_t nt);
-  void release_rigid();
-  void set_rigid_slack();
+  void release_rigid(int threads);
+  void set_rigid_slack(int threads);
   bool lattice_state(std::size_t s) const;
   double rigid_radius2();
   bool rebuild_due_serial() const;
+  int step_threads() const;
   template <class B> void run_step();
   template <class T> void contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end);
   template <class T> void bond_pass(std::size_t begin, std::size_t end);
@@ -174,7 +175,7 @@ class Simulation {
   void first_step_history(std::size_t begin, std::size_t end, const SlotForces& f);
   template <class B> void wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const;
   void remove_grains();
-  void refresh_xyz4();
+  void refresh_xyz4(int threads = 1);
 
   Config cfg_;
   Derived derived_;

@@ -349,6 +349,38 @@ TEST(PairList, TwoThreadRebuildEqualsOneThreadRebuild) {
 /// Fake history of pair (a, b), never zero.
 V3 history_of(std::uint32_t a, std::uint32_t b) { return {1e-3 * a + 1e-6, -1e-3 * b, 1e-7 * (a + b) + 1e-9}; }
 
+TEST(PairList, TwoThreadRebuildsEqualOneThreadRebuildsAfterRemovalsAndMoves) {
+  // The threaded binning: each thread's live slots at an offset from the
+  // counts before it, its cells numbered after the ranges before it, and the
+  // last rebuild's dense-grid entries cleared before this one's are set.
+  // Dead grains (dropped by the rebuild) and a second rebuild over moved
+  // grains exercise all three; the store and the lists must match one thread's.
+  ParticleStore a = make_store(build_target(3.0).r0, random_grains(4000, 13.0, 31), 32);
+  ParticleStore b = a;
+  PairList pa, pb;
+  Neighbours na(1.0, 0.3), nb(1.0, 0.3);
+  for (int round = 0; round < 3; ++round) {
+    for (ParticleStore* ps : {&a, &b})
+      for (std::size_t s = ps->n_wall; s < ps->size(); ++s) {
+        const std::uint32_t id = ps->id[s];
+        if ((id + std::uint32_t(round)) % 7 == 0) ps->alive[s] = 0;  // removed since the last rebuild
+        ps->x[s] += 0.01 * double(round) * std::sin(double(id));  // moved since it
+        ps->z[s] += 0.1 * double(round);
+      }
+    na.rebuild(a, pa, 1);
+    nb.rebuild(b, pb, 2);
+    SCOPED_TRACE("rebuild " + std::to_string(round));
+    ASSERT_LT(a.size(), 4000u + a.n_wall) << "the dead grains were dropped";
+    ASSERT_GT(a.size(), 2048u) << "enough slots for the threaded binning";
+    expect_valid_pair_list(b, pb, 0.3, "two threads");
+    ASSERT_EQ(a.id, b.id);
+    for (std::size_t s = 0; s < a.size(); ++s) ASSERT_EQ(a.x[s], b.x[s]) << "slot " << s;
+    ASSERT_EQ(pa.i, pb.i);
+    ASSERT_EQ(pa.j, pb.j);
+    ASSERT_EQ(pa.inc, pb.inc);
+  }
+}
+
 TEST(PairList, HistorySurvivesRebuildKeyedByIds) {
   const InitialGrains g = scenes::fcc_cluster(200, 0.99, 0.01, 0, 0, 12);
   std::vector<V3> pts(g.x.begin(), g.x.end());
