@@ -147,7 +147,7 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
   // The items of the live slots, each thread's slot range at an offset from
   // the counts before it. Their order is immaterial: (code, id) is unique
   // and sort_items orders by it.
-  const int T = threads > 1 && n >= 2048 ? threads : 1;
+  const int T = threads > 1 && n >= 2048 ? threads : 1;  // below that a fork costs about what it splits
   part_.assign(std::size_t(T) + 1, 0);
 #pragma omp parallel num_threads(T) if (T > 1)
   {

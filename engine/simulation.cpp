@@ -428,10 +428,6 @@ void Simulation::step() {
   ++step_;
 }
 
-// One step in one parallel region (MACHINE.md: a barrier costs ~30,000 grains
-// of work at 2 cores): contacts and bonds over pair ranges | barrier | gather
-// over slot ranges | [barrier, observer on the master thread, barrier] | AB2
-// with the removal and rebuild checks over the same slot ranges.
 // Threads only where they pay: below ~1,000 active slots per thread the
 // fork, join and barrier (~5 us at 2 cores, MACHINE.md) cost more than the
 // work they split. 2,500 until the fifth session; 1,000 made the impact
@@ -441,6 +437,10 @@ int Simulation::step_threads() const {
   return std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_)));
 }
 
+// One step in one parallel region (MACHINE.md: a barrier costs ~30,000 grains
+// of work at 2 cores): contacts and bonds over pair ranges | barrier | gather
+// over slot ranges | [barrier, observer on the master thread, barrier] | AB2
+// with the removal and rebuild checks over the same slot ranges.
 template <class B>
 void Simulation::run_step() {
   const int T = step_threads();
