@@ -206,8 +206,7 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
 #pragma omp barrier
 #pragma omp single
     {
-      part_[0] = 0;
-      for (std::size_t k = 0; k < nt; ++k) part_[k + 1] += part_[k];
+      for (std::size_t k = 0; k < nt; ++k) part_[k + 1] += part_[k];  // part_[0] is still 0
       const std::size_t nc = part_[nt];
       cell_start_.resize(nc + 1), cell_key_.resize(nc);
       cell_cx_.resize(nc), cell_cy_.resize(nc), cell_cz_.resize(nc);

@@ -225,6 +225,16 @@ double Simulation::rigid_radius2() {
   return tail_r2_back_[nr];
 }
 
+// How near a rigid grain a particle may come before the grain must be
+// released: d + skin/2, with the margin for the bounds' round-off.
+double Simulation::rigid_reach() const { return kDiameter + 0.5 * nb_.skin() + kRigidMargin; }
+
+// The rigid block's front within d of z_min: a rebuild is due, so that its
+// grains are released before any could be removed.
+bool Simulation::rigid_front_near_floor() const {
+  return ps_.n_rigid > 0 && ps_.z[ps_.n_active()] < derived_.z_min + kDiameter + kRigidMargin;
+}
+
 // Release rule (at a rebuild). A rigid grain may only ever come near a
 // particle that is not itself in rigid free flight (two lattice grains keep
 // their distance, (1 + 1e-9) d, exactly as in the full run). So release every
@@ -235,7 +245,7 @@ double Simulation::rigid_radius2() {
 // grains are released before they could be removed).
 void Simulation::release_rigid(int threads) {
   const std::int64_t na = std::int64_t(ps_.n_active());
-  const double reach = kDiameter + 0.5 * nb_.skin() + kRigidMargin;
+  const double reach = rigid_reach();
   const double rho_lim = std::sqrt(rigid_radius2()) + reach;
   double z_top = derived_.z_min;  // a maximum: the same whatever the threads' ranges
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1) reduction(max : z_top)
@@ -257,7 +267,7 @@ void Simulation::release_rigid(int threads) {
 void Simulation::set_rigid_slack(int threads) {
   if (ps_.n_rigid == 0) return;
   const std::size_t na = ps_.n_active();
-  const double reach = kDiameter + 0.5 * nb_.skin() + kRigidMargin;
+  const double reach = rigid_reach();
   const double r_rigid = std::sqrt(rigid_radius2()), z_rigid = ps_.z[na];
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (std::size_t s = 0; s < na; ++s) {
@@ -385,7 +395,7 @@ bool Simulation::rebuild_due_serial() const {
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();
   const bool rigid = ps_.n_rigid > 0;
   const double dz_rigid = rigid ? ps_.z[na] - ps_.z_ref[na] : 0.0;
-  if (rigid && ps_.z[na] < derived_.z_min + kDiameter + kRigidMargin) return true;  // the front nears z_min
+  if (rigid_front_near_floor()) return true;
   for (std::size_t s = 0; s < na; ++s) {
     if (!ps_.alive[s]) continue;
     const double dx = ps_.x[s] - ps_.x_ref[s], dy = ps_.y[s] - ps_.y_ref[s], dz = ps_.z[s] - ps_.z_ref[s];
@@ -420,9 +430,7 @@ void Simulation::step() {
   bool due = false;
   for (const auto& sc : scratch_) leaving += sc.leaving, due = due || sc.moved;
   if (leaving > 0) remove_grains();
-  const std::size_t na = ps_.n_active();
-  if (ps_.n_rigid > 0 && ps_.z[na] < derived_.z_min + kDiameter + kRigidMargin) due = true;  // the front nears z_min
-  rebuild_pending_ = due;
+  rebuild_pending_ = due || rigid_front_near_floor();
   rebuild_known_ = true;
   first_step_ = false;
   ++step_;

@@ -160,6 +160,8 @@ class Simulation {
   void set_rigid_slack(int threads);
   bool lattice_state(std::size_t s) const;
   double rigid_radius2();
+  double rigid_reach() const;
+  bool rigid_front_near_floor() const;
   bool rebuild_due_serial() const;
   int step_threads() const;
   template <class B> void run_step();

@@ -1,8 +1,9 @@
-// The step's barrier (engine/simulation.cpp). libgomp's barrier makes a
-// futex system call each time, and a kernel entry on this VM costs several
-// microseconds of the step's cache and TLB state (perf/STEP.md, sixth
-// session; perf/micro/sync_cost.cpp). This one spins on an atomic and never
-// enters the kernel. The waits it serves are a few microseconds between two
+// The step's barrier (engine/simulation.cpp). libgomp's barrier (the
+// `gnu` OpenMP runtime, CMakeLists.txt) makes a futex system call each time,
+// and a kernel entry on this VM costs several microseconds of the step's
+// cache and TLB state (perf/STEP.md, sixth session; perf/micro/sync_cost.cpp).
+// libomp's barrier spins too; this one does the same under either runtime,
+// spinning on an atomic without entering the kernel. The waits it serves are a few microseconds between two
 // phases of one step, where spinning costs nothing that would be used.
 #pragma once
 #include <atomic>
