@@ -171,7 +171,7 @@ void Simulation::restore_counters(std::int64_t step, bool first_step, std::int64
   step_ = step;
   first_step_ = first_step;
   grains_alive_ = grains_alive;
-  rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = false;
+  rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = force_history_valid_ = false;
 }
 
 void Simulation::refresh_xyz4(int threads) {
@@ -287,6 +287,7 @@ void Simulation::rebuild() {
   ++pairs_epoch_;
   rebuild_pending_ = false;
   split_threads_ = 0;  // plan the thread ranges again for the new lists
+  force_history_valid_ = false;  // the slots were permuted
 }
 
 // Thread ranges of a step (the results do not depend on them). Each thread
@@ -479,6 +480,10 @@ void Simulation::run_step() {
   // Planned at a rebuild; again whenever the lists changed under it (a restore, a test's mutation).
   if (split_threads_ != T || split_slots_.back() != ps_.n_active() || split_pairs_.back() != pl_.size()) plan_splits(T);
   if (!xyz4_valid_) refresh_xyz4();
+  if (!force_history_valid_ || force_history_.size() != ps_.n_active()) {
+    force_history_.assign(ps_.n_active(), kernels::kForceUnknown);
+    force_history_valid_ = true;
+  }
   auto body = [&]() {
     const std::size_t t = std::size_t(omp_get_thread_num()), nt = std::size_t(omp_get_num_threads());
     if (t == 0) threads_in_step_ = nt;
@@ -786,6 +791,7 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt, cons
     if (any) {
       const std::size_t k = s - begin;
       f[0][k] = fx, f[1][k] = fy, f[2][k] = fz, f[3][k] = tx, f[4][k] = ty, f[5][k] = tz;
+      force_history_[s] |= 1u;
     }
     fx = fy = fz = tx = ty = tz = 0;
     any = false;
@@ -869,9 +875,18 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
                                  at(ps_.ax_prev),  at(ps_.ay_prev),  at(ps_.az_prev),  at(ps_.wx),
                                  at(ps_.wy),       at(ps_.wz),       f[3],             f[4],
                                  f[5],             at(ps_.alx_prev), at(ps_.aly_prev), at(ps_.alz_prev)};
-  const std::size_t wb = std::clamp(w_begin, begin, end) - begin, n = end - begin;
+  // Walls [0, nw) (w_begin is 0 or n_wall), then the grains, which may be in
+  // free flight (a wall always has its tether's force).
+  const std::size_t nw = std::clamp(ps_.n_wall, begin, end) - begin, n = end - begin;
+  const std::size_t wb = std::min(std::clamp(w_begin, begin, end) - begin, nw);
   if (0 < wb) kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, false, 0, wb);
-  if (wb < n) kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, true, wb, n);
+  if (wb < nw) kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, true, wb, nw);
+  if (nw < n) {
+    if (free_flight_ab2_)
+      kernels::ab2_grain_slots<B>(fields, force_history_.data() + begin, inv_m, inv_i, dt, nw, n);
+    else
+      kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, true, nw, n);
+  }
 
   const double r2_out = derived_.R_out * derived_.R_out, z_min = derived_.z_min;
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();

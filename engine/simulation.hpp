@@ -120,15 +120,18 @@ class Simulation {
     test_cut_c_ = contact, test_cut_a_ = integrate;
     split_threads_ = 0;
   }
+  /// Tests: off, every grain slot takes the full AB2 update, also in free
+  /// flight (kernels::ab2_grain_slots). The run must not change.
+  void set_free_flight_ab2_for_tests(bool on) { free_flight_ab2_ = on; }
 
   // Mutable access for tests and checkpoints (invalidates the cached
   // rebuild decision: the next step recomputes it from the state).
   ParticleStore& particles_mut() {
-    rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = false;
+    rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = force_history_valid_ = false;
     return ps_;
   }
   PairList& pairs_mut() {
-    rebuild_known_ = wall_fz_valid_ = false;
+    rebuild_known_ = wall_fz_valid_ = force_history_valid_ = false;
     ++pairs_epoch_;
     return pl_;
   }
@@ -190,6 +193,12 @@ class Simulation {
   // rebuild or a mutation.
   kernels::AlignedVector<double> xyz4_;
   bool xyz4_valid_ = false;
+  // Per active slot, its forces over the last three steps (kernels::
+  // force_history_next): the gather sets bit 0, and AB2 takes the free-flight
+  // path where a block's are all zero. Reset whenever the slots may have moved.
+  std::vector<std::uint8_t> force_history_;
+  bool force_history_valid_ = false;
+  bool free_flight_ab2_ = true;  // set_free_flight_ab2_for_tests
   std::vector<double> tail_r2_back_;  // rigid_radius2: max x^2 + y^2 over the tail's last m slots
   bool tail_r2_valid_ = false;
   PairList pl_;

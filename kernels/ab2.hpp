@@ -2,6 +2,7 @@
 // `double` and `xsimd::batch<double, A>`, bitwise equal (no FMA, no reordering).
 #pragma once
 #include <cstddef>
+#include <cstdint>
 
 #include "kernels/simd.hpp"
 
@@ -115,6 +116,61 @@ inline void ab2_slots(const Ab2Slots& a, double inv_m, double inv_i, double dt, 
     for (; i + B::size <= end; i += B::size) ab2_slot<B>(a, i, c1, c0, inv_m, inv_i, rotate);
   }
   for (; i < end; ++i) ab2_slot<double>(a, i, c1, c0, inv_m, inv_i, rotate);
+}
+
+/// A slot in free flight: no force at this step nor at the two before. Then
+/// F = T = 0, a_prev = alpha_prev = 0 (stored as 0 * inv_m) and v_prev = v
+/// bit for bit (v(n) = v(n-1) + (c1 0 - c0 0)), so ab2_slot would move x by
+/// c1 v - c0 v and write back into v, w, v_prev, a_prev and alpha_prev the
+/// bits they hold. (v + 0 is v unless v is -0, and no AB2 step yields -0: a
+/// sum is -0 only if both terms are, and the bracket of a step without force
+/// is +0. The two full steps before the first free one clear any -0 a state
+/// was loaded with.) 48 bytes read and 24 written, against 192 and 144.
+template <class T> inline void ab2_free_slot(const Ab2Slots& a, std::size_t i, double c1, double c0) {
+  auto position = [&](double* q, const double* v) {
+    const T r = load<T>(v + i);
+    store<T>(q + i, ab2_advance<T>(load<T>(q + i), r, r, c1, c0));
+  };
+  position(a.x, a.vx), position(a.y, a.vy), position(a.z, a.vz);
+}
+
+/// Force history of a slot: bit k set when it had a force k steps ago (bit 0
+/// is set by the gather of this step). After a rebuild every slot starts at
+/// kForceUnknown, as if forced at the step before: the free path then waits
+/// for three free steps, the first two of them full updates.
+inline constexpr std::uint8_t kForceUnknown = 2;
+inline std::uint8_t force_history_next(std::uint8_t h) { return std::uint8_t((h << 1) & 6); }
+
+/// ab2_slots with rotation over grain slots, each W-slot block whose force
+/// histories are all zero through ab2_free_slot, bitwise the same (most
+/// ejecta and released jet grains touch nothing); then shifts the histories.
+/// `history` is indexed like the fields.
+template <class B = BatchD>
+inline void ab2_grain_slots(const Ab2Slots& a, std::uint8_t* history, double inv_m, double inv_i, double dt,
+                            std::size_t begin, std::size_t end) {
+  const double c1 = 1.5 * dt, c0 = 0.5 * dt;
+  std::size_t i = begin;
+  if constexpr (!std::is_same_v<B, double>) {
+    constexpr std::size_t W = B::size;
+    for (; i + W <= end; i += W) {
+      std::uint8_t any = 0;
+      for (std::size_t l = 0; l < W; ++l) any |= history[i + l];
+      if (any == 0) {
+        ab2_free_slot<B>(a, i, c1, c0);
+      } else {
+        ab2_slot<B>(a, i, c1, c0, inv_m, inv_i, true);
+        for (std::size_t l = 0; l < W; ++l) history[i + l] = force_history_next(history[i + l]);
+      }
+    }
+  }
+  for (; i < end; ++i) {
+    if (history[i] == 0) {
+      ab2_free_slot<double>(a, i, c1, c0);
+    } else {
+      ab2_slot<double>(a, i, c1, c0, inv_m, inv_i, true);
+      history[i] = force_history_next(history[i]);
+    }
+  }
 }
 
 }  // namespace granjet::kernels

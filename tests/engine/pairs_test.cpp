@@ -660,5 +660,29 @@ TEST(Determinism, ThreadCutsDoNotChangeTheRun) {
   }
 }
 
+TEST(Determinism, FreeFlightAb2DoesNotChangeTheRun) {
+  // The cone jet on its target: grains in free flight above it, then
+  // contacts, ejecta and removals. AB2's free-flight path (kernels::
+  // ab2_grain_slots) on and off, on 1 and 2 threads: bitwise the same.
+  ConfigBuilder b;
+  b.preset("cone");
+  for (const char* s : {"jet.grains=300", "jet.z_start=1.05", "run.steps=800"}) b.set(s);
+  const Config cfg = b.resolve();
+  auto run = [&](int threads, bool free_flight) {
+    const scenes::ThreadCount count(threads);
+    Simulation sim(cfg, derive(cfg));
+    sim.set_min_slots_per_thread(1);
+    sim.set_free_flight_ab2_for_tests(free_flight);
+    for (int k = 0; k < 800; ++k) sim.step();
+    return state_by_id(sim.particles());
+  };
+  const auto ref = run(1, false);
+  for (int threads : {1, 2}) {
+    const auto st = run(threads, true);
+    ASSERT_EQ(st.size(), ref.size()) << threads << " threads";
+    EXPECT_EQ(std::memcmp(st.data(), ref.data(), st.size() * sizeof(double)), 0) << threads << " threads";
+  }
+}
+
 }  // namespace
 }  // namespace granjet

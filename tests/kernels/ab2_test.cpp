@@ -4,6 +4,7 @@
 // SIMD shims of the step (kernels/simd.hpp).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 #include <limits>
 #include <vector>
@@ -106,6 +107,67 @@ TEST(Ab2, FusedSlotPassEqualsComponentPassesBitwise) {
 #endif
 #if defined(__AVX512F__)
   check_fused<xsimd::batch<double, xsimd::avx512f>>("avx512f");
+#endif
+}
+
+// The free-flight path (ab2_grain_slots) against the full update over steps
+// where slots are forced now and then: the same bits in every field at every
+// step. Group 0 is never forced and starts with -0 velocities and spins and
+// random a_prev (the path may only start once two full steps have made them
+// what free flight leaves); the others are forced at the first steps and then
+// every third or fifth step, so that a slot is free one and two steps after
+// a force, where a_prev or v_prev are not yet what free flight leaves.
+template <class B>
+void check_free_flight(const char* arch) {
+  const double dt = 0.0019987, inv_m = 1.0, inv_i = 10.0;
+  constexpr std::size_t n = 203;
+  std::vector<std::vector<double>> f(24);
+  for (std::size_t k = 0; k < f.size(); ++k) f[k] = random(n, 300 + k, k < 3 ? 50.0 : 3.0);
+  for (std::size_t s = 0; s < n; s += 4) f[3][s] = -0.0, f[16][s] = -0.0, f[6][s] = -0.0, f[4][s + 1] = 0.0;
+  auto g = f;
+  std::vector<std::uint8_t> history(n, kForceUnknown);
+  auto fields = [](std::vector<std::vector<double>>& a) {
+    return Ab2Slots{a[0].data(),  a[1].data(),  a[2].data(),  a[3].data(),  a[4].data(),  a[5].data(),
+                    a[6].data(),  a[7].data(),  a[8].data(),  a[9].data(),  a[10].data(), a[11].data(),
+                    a[12].data(), a[13].data(), a[14].data(), a[15].data(), a[16].data(), a[17].data(),
+                    a[18].data(), a[19].data(), a[20].data(), a[21].data(), a[22].data(), a[23].data()};
+  };
+  const std::size_t forces[] = {9, 10, 11, 18, 19, 20};
+  std::size_t free_blocks = 0;
+  for (int step = 0; step < 60; ++step) {
+    // Slot s is forced at this step when its pattern says so; forces are +0
+    // elsewhere, as the gather leaves them.
+    for (std::size_t s = 0; s < n; ++s) {
+      const std::size_t group = (s / 16) % 4;
+      const bool forced = (group != 0 && step < 3) || (group == 1 && step % 3 == 0) ||
+                          (group == 2 && step % 5 == 1) || (group == 3 && s % 7 == std::size_t(step) % 7);
+      for (std::size_t c : forces) f[c][s] = g[c][s] = forced ? 40.0 * std::sin(double(s * 31 + c) + step) : 0.0;
+      if (forced) history[s] |= 1u;
+    }
+    constexpr std::size_t W = LanesOf<B>::value;
+    for (std::size_t s = 0; s + W <= n; s += W) {
+      std::uint8_t any = 0;
+      for (std::size_t l = 0; l < W; ++l) any |= history[s + l];
+      free_blocks += any == 0;
+    }
+    ab2_grain_slots<B>(fields(f), history.data(), inv_m, inv_i, dt, 0, n);
+    ab2_slots<double>(fields(g), inv_m, inv_i, dt, true, 0, n);
+    bool all = true;
+    for (std::size_t k = 0; k < f.size(); ++k) all = all && same(f[k], g[k]);
+    ASSERT_TRUE(all) << arch << " differs from the full update after step " << step;
+  }
+  // The path was taken: group 0 is free from step 2 on, in whole blocks.
+  EXPECT_GT(free_blocks, std::size_t(100)) << arch;
+}
+
+TEST(Ab2, FreeFlightPathEqualsTheFullUpdateBitwise) {
+  check_free_flight<double>("double");
+  check_free_flight<BatchD>("default");
+#if defined(__AVX2__)
+  check_free_flight<xsimd::batch<double, xsimd::avx2>>("avx2");
+#endif
+#if defined(__AVX512F__)
+  check_free_flight<xsimd::batch<double, xsimd::avx512f>>("avx512f");
 #endif
 }
 
