@@ -3,6 +3,8 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
+#include <algorithm>
 
 #include "kernels/simd.hpp"
 
@@ -108,8 +110,11 @@ template <class T> inline void ab2_slot(const Ab2Slots& a, std::size_t i, double
         velocity(a.wz, a.tz, a.alz_prev, inv_i);
 }
 template <class B = BatchD>
-inline void ab2_slots(const Ab2Slots& a, double inv_m, double inv_i, double dt, bool rotate, std::size_t begin,
+inline void ab2_slots(const Ab2Slots& fields, double inv_m, double inv_i, double dt, bool rotate, std::size_t begin,
                       std::size_t end) {
+  // A local copy: the stores through the fields may alias the caller's
+  // struct, so its pointers would be reloaded at every batch (24 loads).
+  const Ab2Slots a = fields;
   const double c1 = 1.5 * dt, c0 = 0.5 * dt;
   std::size_t i = begin;
   if constexpr (!std::is_same_v<B, double>) {
@@ -141,35 +146,50 @@ template <class T> inline void ab2_free_slot(const Ab2Slots& a, std::size_t i, d
 inline constexpr std::uint8_t kForceUnknown = 2;
 inline std::uint8_t force_history_next(std::uint8_t h) { return std::uint8_t((h << 1) & 6); }
 
-/// ab2_slots with rotation over grain slots, each W-slot block whose force
-/// histories are all zero through ab2_free_slot, bitwise the same (most
-/// ejecta and released jet grains touch nothing); then shifts the histories.
-/// `history` is indexed like the fields.
+/// ab2_free_slot over [begin, end): full batches, then the remainder on double.
 template <class B = BatchD>
-inline void ab2_grain_slots(const Ab2Slots& a, std::uint8_t* history, double inv_m, double inv_i, double dt,
-                            std::size_t begin, std::size_t end) {
+inline void ab2_free_slots(const Ab2Slots& fields, double dt, std::size_t begin, std::size_t end) {
+  const Ab2Slots a = fields;  // as in ab2_slots
   const double c1 = 1.5 * dt, c0 = 0.5 * dt;
   std::size_t i = begin;
   if constexpr (!std::is_same_v<B, double>) {
-    constexpr std::size_t W = B::size;
-    for (; i + W <= end; i += W) {
-      std::uint8_t any = 0;
-      for (std::size_t l = 0; l < W; ++l) any |= history[i + l];
-      if (any == 0) {
-        ab2_free_slot<B>(a, i, c1, c0);
-      } else {
-        ab2_slot<B>(a, i, c1, c0, inv_m, inv_i, true);
-        for (std::size_t l = 0; l < W; ++l) history[i + l] = force_history_next(history[i + l]);
-      }
-    }
+    for (; i + B::size <= end; i += B::size) ab2_free_slot<B>(a, i, c1, c0);
   }
-  for (; i < end; ++i) {
-    if (history[i] == 0) {
-      ab2_free_slot<double>(a, i, c1, c0);
+  for (; i < end; ++i) ab2_free_slot<double>(a, i, c1, c0);
+}
+
+/// ab2_slots with rotation over grain slots, each W-slot block whose force
+/// histories are all zero through ab2_free_slot, bitwise the same (most
+/// ejecta and released jet grains touch nothing); then shifts the histories.
+/// `history` is indexed like the fields. Runs of blocks of one kind go to
+/// one tight loop each: a branch per block around a call per block made the
+/// forced blocks ~1.7x slower than ab2_slots (bm_ab2).
+template <class B = BatchD>
+inline void ab2_grain_slots(const Ab2Slots& a, std::uint8_t* history, double inv_m, double inv_i, double dt,
+                            std::size_t begin, std::size_t end) {
+  constexpr std::size_t W = LanesOf<B>::value;
+  auto quiet = [&](std::size_t i) {  // the block at i (fewer than W slots at the end) is in free flight
+    const std::size_t w = std::min(W, end - i);
+    std::uint64_t h = 0;
+    if (w == W) {
+      std::memcpy(&h, history + i, W);
     } else {
-      ab2_slot<double>(a, i, c1, c0, inv_m, inv_i, true);
-      history[i] = force_history_next(history[i]);
+      for (std::size_t l = 0; l < w; ++l) h |= history[i + l];
     }
+    return h == 0;
+  };
+  std::size_t i = begin;
+  while (i < end) {
+    const bool free = quiet(i);
+    std::size_t j = std::min(end, i + W);
+    while (j < end && quiet(j) == free) j = std::min(end, j + W);
+    if (free) {
+      ab2_free_slots<B>(a, dt, i, j);  // the histories stay zero
+    } else {
+      ab2_slots<B>(a, inv_m, inv_i, dt, true, i, j);
+      for (std::size_t k = i; k < j; ++k) history[k] = force_history_next(history[k]);
+    }
+    i = j;
   }
 }
 
