@@ -1,10 +1,10 @@
 // Second-order Adams-Bashforth update of SPEC §4 on SoA spans: one body for
 // `double` and `xsimd::batch<double, A>`, bitwise equal (no FMA, no reordering).
 #pragma once
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
-#include <algorithm>
 
 #include "kernels/simd.hpp"
 
@@ -168,6 +168,7 @@ template <class B = BatchD>
 inline void ab2_grain_slots(const Ab2Slots& a, std::uint8_t* history, double inv_m, double inv_i, double dt,
                             std::size_t begin, std::size_t end) {
   constexpr std::size_t W = LanesOf<B>::value;
+  static_assert(W <= sizeof(std::uint64_t), "a block's histories are read as one word");
   auto quiet = [&](std::size_t i) {  // the block at i (fewer than W slots at the end) is in free flight
     const std::size_t w = std::min(W, end - i);
     std::uint64_t h = 0;

@@ -68,6 +68,14 @@ TEST(Ab2, Avx512PathEqualsDoublePathBitwise) {
 #endif
 }
 
+// The 24 fields of Ab2Slots, in its order, over 24 vectors.
+Ab2Slots fields(std::vector<std::vector<double>>& a) {
+  return Ab2Slots{a[0].data(),  a[1].data(),  a[2].data(),  a[3].data(),  a[4].data(),  a[5].data(),
+                  a[6].data(),  a[7].data(),  a[8].data(),  a[9].data(),  a[10].data(), a[11].data(),
+                  a[12].data(), a[13].data(), a[14].data(), a[15].data(), a[16].data(), a[17].data(),
+                  a[18].data(), a[19].data(), a[20].data(), a[21].data(), a[22].data(), a[23].data()};
+}
+
 // The fused per-slot pass (ab2_slots) against the nine single-component
 // passes on double: the same bits, with and without rotation.
 template <class B>
@@ -79,12 +87,6 @@ void check_fused(const char* arch) {
         std::vector<std::vector<double>> f(24);
         for (std::size_t k = 0; k < f.size(); ++k) f[k] = random(600, 100 + k, k < 3 ? 50.0 : 3.0);
         auto g = f;  // the reference copy
-        auto fields = [](std::vector<std::vector<double>>& a) {
-          return Ab2Slots{a[0].data(),  a[1].data(),  a[2].data(),  a[3].data(),  a[4].data(),  a[5].data(),
-                          a[6].data(),  a[7].data(),  a[8].data(),  a[9].data(),  a[10].data(), a[11].data(),
-                          a[12].data(), a[13].data(), a[14].data(), a[15].data(), a[16].data(), a[17].data(),
-                          a[18].data(), a[19].data(), a[20].data(), a[21].data(), a[22].data(), a[23].data()};
-        };
         ab2_slots<B>(fields(f), inv_m, inv_i, dt, rotate, begin, end);
         for (int c = 0; c < 3; ++c) ab2_component<double>(g[c].data(), g[3 + c].data(), g[6 + c].data(), dt, begin, end);
         for (int c = 0; c < 3; ++c)
@@ -126,12 +128,6 @@ void check_free_flight(const char* arch) {
   for (std::size_t s = 0; s < n; s += 4) f[3][s] = -0.0, f[16][s] = -0.0, f[6][s] = -0.0, f[4][s + 1] = 0.0;
   auto g = f;
   std::vector<std::uint8_t> history(n, kForceUnknown);
-  auto fields = [](std::vector<std::vector<double>>& a) {
-    return Ab2Slots{a[0].data(),  a[1].data(),  a[2].data(),  a[3].data(),  a[4].data(),  a[5].data(),
-                    a[6].data(),  a[7].data(),  a[8].data(),  a[9].data(),  a[10].data(), a[11].data(),
-                    a[12].data(), a[13].data(), a[14].data(), a[15].data(), a[16].data(), a[17].data(),
-                    a[18].data(), a[19].data(), a[20].data(), a[21].data(), a[22].data(), a[23].data()};
-  };
   const std::size_t forces[] = {9, 10, 11, 18, 19, 20};
   std::size_t free_blocks = 0;
   for (int step = 0; step < 60; ++step) {
