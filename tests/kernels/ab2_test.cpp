@@ -68,6 +68,25 @@ TEST(Ab2, Avx512PathEqualsDoublePathBitwise) {
 #endif
 }
 
+// f(lane, name) for double and for every batch type this build has, lane a
+// value of that type.
+template <class F> void for_each_path(F&& f) {
+  f(double{}, "double");
+  f(BatchD{}, "default");
+#if defined(__AVX2__)
+  f(xsimd::batch<double, xsimd::avx2>{}, "avx2");
+#endif
+#if defined(__AVX512F__)
+  f(xsimd::batch<double, xsimd::avx512f>{}, "avx512f");
+#endif
+}
+
+bool same_fields(const std::vector<std::vector<double>>& a, const std::vector<std::vector<double>>& b) {
+  bool all = a.size() == b.size();
+  for (std::size_t k = 0; all && k < a.size(); ++k) all = same(a[k], b[k]);
+  return all;
+}
+
 // The 24 fields of Ab2Slots, in its order, over 24 vectors.
 Ab2Slots fields(std::vector<std::vector<double>>& a) {
   return Ab2Slots{a[0].data(),  a[1].data(),  a[2].data(),  a[3].data(),  a[4].data(),  a[5].data(),
@@ -94,22 +113,13 @@ void check_fused(const char* arch) {
         if (rotate)
           for (int c = 0; c < 3; ++c)
             ab2_from_force<double>(g[15 + c].data(), g[18 + c].data(), g[21 + c].data(), inv_i, dt, begin, end);
-        bool all = true;
-        for (std::size_t k = 0; k < f.size(); ++k) all = all && same(f[k], g[k]);
-        EXPECT_TRUE(all) << arch << " ab2_slots rotate=" << rotate << " [" << begin << ", " << end << ")";
+        EXPECT_TRUE(same_fields(f, g)) << arch << " ab2_slots rotate=" << rotate << " [" << begin << ", " << end << ")";
         if (!rotate) EXPECT_TRUE(same(f[15], random(600, 115, 3.0))) << "w untouched without rotation";
       }
 }
 
 TEST(Ab2, FusedSlotPassEqualsComponentPassesBitwise) {
-  check_fused<double>("double");
-  check_fused<BatchD>("default");
-#if defined(__AVX2__)
-  check_fused<xsimd::batch<double, xsimd::avx2>>("avx2");
-#endif
-#if defined(__AVX512F__)
-  check_fused<xsimd::batch<double, xsimd::avx512f>>("avx512f");
-#endif
+  for_each_path([](auto lane, const char* name) { check_fused<decltype(lane)>(name); });
 }
 
 // The free-flight path (ab2_grain_slots) against the full update over steps
@@ -148,23 +158,14 @@ void check_free_flight(const char* arch) {
     }
     ab2_grain_slots<B>(fields(f), history.data(), inv_m, inv_i, dt, 0, n);
     ab2_slots<double>(fields(g), inv_m, inv_i, dt, true, 0, n);
-    bool all = true;
-    for (std::size_t k = 0; k < f.size(); ++k) all = all && same(f[k], g[k]);
-    ASSERT_TRUE(all) << arch << " differs from the full update after step " << step;
+    ASSERT_TRUE(same_fields(f, g)) << arch << " differs from the full update after step " << step;
   }
   // The path was taken: group 0 is free from step 2 on, in whole blocks.
   EXPECT_GT(free_blocks, std::size_t(100)) << arch;
 }
 
 TEST(Ab2, FreeFlightPathEqualsTheFullUpdateBitwise) {
-  check_free_flight<double>("double");
-  check_free_flight<BatchD>("default");
-#if defined(__AVX2__)
-  check_free_flight<xsimd::batch<double, xsimd::avx2>>("avx2");
-#endif
-#if defined(__AVX512F__)
-  check_free_flight<xsimd::batch<double, xsimd::avx512f>>("avx512f");
-#endif
+  for_each_path([](auto lane, const char* name) { check_free_flight<decltype(lane)>(name); });
 }
 
 // The SIMD shims the contact pass's touch test uses: packed positions
