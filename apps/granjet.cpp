@@ -1,5 +1,6 @@
 // The `granjet` command line (SPEC §11): parses arguments into a Config and
 // hands it to the engine; nothing else lives here.
+#include <malloc.h>
 #include <omp.h>
 #include <unistd.h>
 
@@ -91,6 +92,14 @@ int cmd_info(const ConfigArgs& a) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Freed blocks stay in the heap for the next checkpoint. By default glibc
+  // maps each block over 128 KB afresh and unmaps it when freed, and this
+  // VM's page faults made half of a checkpoint's time: a 20,000-grain
+  // checkpoint took 43-76 ms, 15-35 ms once its buffers were reused
+  // (perf/STEP.md, ninth session). A run's memory then stays at its peak,
+  // which its state needs anyway.
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   CLI::App app{"granjet: discrete-element engine for granular jet impact (Sano & Hayakawa)"};
   app.require_subcommand(1);
 

@@ -64,6 +64,9 @@ struct ParticleStore {
                              &rigid_slack};
     for (auto* a : all) f(*a);
   }
+  template <class F> void for_each_double_field(F&& f) const {
+    const_cast<ParticleStore*>(this)->for_each_double_field([&](const StaggeredArray& a) { f(a); });
+  }
   /// Names of the fields a checkpoint stores, in for_each_double_field order.
   static const std::vector<const char*>& double_field_names();
 

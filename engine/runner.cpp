@@ -375,13 +375,15 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
     st.attr("step", sim.step_index());
     st.attr("first_step", std::int64_t(sim.first_step_pending()));
     st.attr("grains_alive", sim.grains_in_run());
-    auto& ps = sim.particles_mut();
+    // Read only: particles_mut() would drop the step's cached state (the
+    // rebuild decision, packed positions, force histories) for nothing.
+    const auto& ps = sim.particles();
     st.attr("n_wall", std::int64_t(ps.n_wall));
     st.attr("n_rigid", std::int64_t(ps.n_rigid));  // run.rigid_jet: the rigid tail of the slots
     auto pg = st.group("particles");
     std::size_t k = 0;
     const auto& names = ParticleStore::double_field_names();
-    ps.for_each_double_field([&](StaggeredArray& a) {
+    ps.for_each_double_field([&](const StaggeredArray& a) {
       pg.write(names[k++], std::vector<double>(a.data(), a.data() + a.size()), "-", "checkpointed field");
     });
     pg.write("id", std::vector<std::int64_t>(ps.id.begin(), ps.id.end()), "1", "particle id");
