@@ -65,7 +65,7 @@ JetState& jet_state() {
 
 /// One sample exactly as the runner takes it: the view (copying the touching
 /// pairs), then Analyser::sample.
-void sample_once(JetState& s) { s.an->sample(s.sim->time(), sample_view(*s.sim, s.buffers)); }
+void sample_once(JetState& s) { s.an->sample(s.sim->time(), sample_view(*s.sim, s.buffers, s.an->setup().dz)); }
 
 void set_threads(benchmark::State& state) { omp_set_num_threads(int(state.range(0))); }
 

@@ -2,6 +2,7 @@
 // live grains flagged, the touching pairs with their forces in pair order.
 #pragma once
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "engine/analyser.hpp"
@@ -17,6 +18,10 @@ struct SampleBuffers {
 };
 
 /// Valid until the next step or the next call with the same buffers.
-SampleView sample_view(const Simulation& sim, SampleBuffers& b);
+/// `layer_top`: the analyser's layer ends there (AnalysisSetup::dz); the
+/// rigid jet's slots are left out of the view when all of them lie at or
+/// above it (it holds them in ascending z), since no sample can count them.
+SampleView sample_view(const Simulation& sim, SampleBuffers& b,
+                       double layer_top = std::numeric_limits<double>::infinity());
 
 }  // namespace granjet

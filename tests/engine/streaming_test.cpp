@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -413,6 +414,48 @@ class TempDir {
 
 bool python_can_plot() {
   return run_command("/usr/bin/python3 -c 'import matplotlib, numpy, h5py'").status == 0;
+}
+
+TEST(Streaming, LeavingTheRigidJetAboveTheLayerOutOfTheViewChangesNoSum) {
+  // sample_view leaves the rigid jet's slots out when its front is at or
+  // above the layer's top: every sum must be bitwise that of the whole view,
+  // and the shorter view must have been taken (while the jet was still
+  // rigid) and refused when the front was below the top.
+  const Config cfg = small_jet_config();
+  const Derived der = derive(cfg);
+  Simulation sim(cfg, der);
+  const AnalysisSetup su = setup_of(cfg, der);
+  Analyser whole(su), cut(su);
+  SampleBuffers b1, b2, b3;
+  std::size_t shorter = 0, refused = 0;
+  sim.set_observer([&](const Simulation& s) {
+    if (s.global_step() % der.sample_stride != 0 || whole.block_of(s.time()) < 0) return;
+    const SampleView all = sample_view(s, b1), part = sample_view(s, b2, su.dz);
+    whole.sample(s.time(), all);
+    cut.sample(s.time(), part);
+    const auto& ps = s.particles();
+    ASSERT_EQ(all.n_slots, ps.size());
+    if (part.n_slots < all.n_slots) {
+      ++shorter;
+      ASSERT_EQ(part.n_slots, ps.n_active());
+      // Just above the front: the front's grain could be in such a layer.
+      refused += sample_view(s, b3, std::nextafter(ps.z[ps.n_active()], 1e300)).n_slots == ps.size();
+    }
+  });
+  while (!sim.done()) sim.step();
+  EXPECT_GT(shorter, 10u) << "the rigid jet was never left out";
+  EXPECT_EQ(refused, shorter);
+  auto same = [](const std::vector<double>& a, const std::vector<double>& b) {
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0;
+  };
+  const RawSums &w = whole.raw(), &c = cut.raw();
+  EXPECT_TRUE(same(w.samples, c.samples));
+  for (int b = 0; b < su.blocks; ++b)
+    for (const auto& [mw, mc] : {std::pair{&w.M[b], &c.M[b]}, std::pair{&w.H[b], &c.H[b]}, std::pair{&w.S[b], &c.S[b]}}) {
+      EXPECT_TRUE(same(mw->count, mc->count) && same(mw->sum_rho, mc->sum_rho) && same(mw->sum_z, mc->sum_z) &&
+                  same(mw->sum_mv, mc->sum_mv) && same(mw->sum_mvv, mc->sum_mvv) && same(mw->sum_fr, mc->sum_fr))
+          << "block " << b;
+    }
 }
 
 TEST(Streaming, RheologyRunWritesFiniteProfilesThatAnalyseAndPlotRead) {
