@@ -77,11 +77,14 @@ void BM_AnalyserSample(benchmark::State& state) {
     sample_once(s);
     benchmark::DoNotOptimize(s.an->raw().samples.data());
   }
+  // The slots the view holds: the rigid jet's are left out while its front
+  // is above the layer (sample_view).
+  const double slots = double(sample_view(*s.sim, s.buffers, s.an->setup().dz).n_slots);
   state.counters["slots"] = double(s.sim->particles().size());
+  state.counters["view_slots"] = slots;
   state.counters["contacts"] = double(s.sim->contacts());
   state.counters["ns_per_slot_and_contact"] = benchmark::Counter(
-      double(s.sim->particles().size() + s.sim->contacts()),
-      benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
+      slots + double(s.sim->contacts()), benchmark::Counter::kIsIterationInvariantRate | benchmark::Counter::kInvert);
 }
 
 // One step of the same jet (it advances a little with every iteration).
