@@ -750,7 +750,8 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
             throw RunFailure("non-finite kinetic energy at t = " + std::to_string(s.time()));
         }
         if (der.snapshot_stride > 0 && gs % der.snapshot_stride == 0) acc.snapshots.push_back(take_snapshot(s));
-        if (gs % der.sample_stride == 0 && an.block_of(s.time()) >= 0) an.sample(s.time(), sample_view(s, cb, an.setup().dz));
+        if (gs % der.sample_stride == 0 && an.block_of(s.time()) >= 0)
+          an.sample(s.time(), sample_view(s, cb, an.setup().dz));
       },
       records);
   // Per step, after it: the pair buffers still hold the step's forces, and

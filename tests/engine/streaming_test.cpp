@@ -450,12 +450,12 @@ TEST(Streaming, LeavingTheRigidJetAboveTheLayerOutOfTheViewChangesNoSum) {
   };
   const RawSums &w = whole.raw(), &c = cut.raw();
   EXPECT_TRUE(same(w.samples, c.samples));
-  for (int b = 0; b < su.blocks; ++b)
-    for (const auto& [mw, mc] : {std::pair{&w.M[b], &c.M[b]}, std::pair{&w.H[b], &c.H[b]}, std::pair{&w.S[b], &c.S[b]}}) {
-      EXPECT_TRUE(same(mw->count, mc->count) && same(mw->sum_rho, mc->sum_rho) && same(mw->sum_z, mc->sum_z) &&
-                  same(mw->sum_mv, mc->sum_mv) && same(mw->sum_mvv, mc->sum_mvv) && same(mw->sum_fr, mc->sum_fr))
-          << "block " << b;
-    }
+  auto same_mesh = [&](const MeshSums& a, const MeshSums& b) {
+    return same(a.count, b.count) && same(a.sum_rho, b.sum_rho) && same(a.sum_z, b.sum_z) &&
+           same(a.sum_mv, b.sum_mv) && same(a.sum_mvv, b.sum_mvv) && same(a.sum_fr, b.sum_fr);
+  };
+  for (std::size_t b = 0; b < std::size_t(su.blocks); ++b)
+    EXPECT_TRUE(same_mesh(w.M[b], c.M[b]) && same_mesh(w.H[b], c.H[b]) && same_mesh(w.S[b], c.S[b])) << "block " << b;
 }
 
 TEST(Streaming, RheologyRunWritesFiniteProfilesThatAnalyseAndPlotRead) {
