@@ -411,12 +411,25 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
   for (int t = 0; t < used; ++t) np += thread_pairs_[std::size_t(t)].n;
   pl.i.resize(np);
   pl.j.resize(np);
-  std::size_t o = 0;
+  // In anchor order (anchor = the larger slot; stable, so the order is the
+  // serial search order within an anchor): a step's thread takes the pairs
+  // anchored in its slot range as one contiguous range (Simulation::
+  // plan_splits). In search order, ~6% of the pairs sat in the other thread's
+  // range, and their reads of lines the other core writes every step made
+  // each thread's half cost ~0.8 of the whole (perf/STEP.md, ninth session).
+  const std::size_t na = ps.n_active();
+  anchor_count_.assign(na + 1, 0);
   for (int t = 0; t < used; ++t) {
     const auto& tp = thread_pairs_[std::size_t(t)];
-    std::copy(tp.i.begin(), tp.i.begin() + std::ptrdiff_t(tp.n), pl.i.begin() + std::ptrdiff_t(o));
-    std::copy(tp.j.begin(), tp.j.begin() + std::ptrdiff_t(tp.n), pl.j.begin() + std::ptrdiff_t(o));
-    o += tp.n;
+    for (std::size_t k = 0; k < tp.n; ++k) ++anchor_count_[std::max(tp.i[k], tp.j[k]) + 1];
+  }
+  for (std::size_t s = 0; s < na; ++s) anchor_count_[s + 1] += anchor_count_[s];
+  for (int t = 0; t < used; ++t) {
+    const auto& tp = thread_pairs_[std::size_t(t)];
+    for (std::size_t k = 0; k < tp.n; ++k) {
+      const std::uint32_t o = anchor_count_[std::max(tp.i[k], tp.j[k])]++;
+      pl.i[o] = tp.i[k], pl.j[o] = tp.j[k];
+    }
   }
 
   // dtx..dtz and touch are set for every pair by the history lookup after

@@ -66,6 +66,7 @@ class Neighbours {
   void build_pairs(const ParticleStore& ps, PairList& pl, int threads);
   std::uint32_t find_cell(std::uint64_t key) const;
 
+  std::vector<std::uint32_t> anchor_count_;  // build_pairs: the counting sort by anchor slot
   double d_, skin_;
   std::int64_t rebuilds_ = 0, n_cells_ = 0;
   double origin_[3] = {0, 0, 0};
