@@ -11,7 +11,8 @@
 namespace granjet {
 
 /// Candidate pairs within d + skin, each stored canonically (i the smaller
-/// id), in an order fixed by the Morton cells, never by the thread count.
+/// id), in anchor order (the larger slot; within an anchor, the Morton
+/// cells' search order), never dependent on the thread count.
 struct PairList {
   std::vector<std::uint32_t> i, j;           // slots
   std::vector<double> dtx, dty, dtz;         // tangential history delta_t (SPEC §3)

@@ -370,8 +370,9 @@ void Simulation::plan_splits(int T) {
   cut(cost_a_, rate_a_, split_slots_, planned_a_);
   if (T == 2 && test_cut_c_ >= 0) split_anchor_[1] = std::min(na, std::size_t(test_cut_c_ * double(na)));
   if (T == 2 && test_cut_a_ >= 0) split_slots_[1] = std::min(na, std::size_t(test_cut_a_ * double(na)));
-  // Pairs [split_pairs_[b], split_pairs_[b+1]) go to thread b: as many as are
-  // anchored in its contact range (the pair order follows the slot order closely).
+  // Pairs [split_pairs_[b], split_pairs_[b+1]) go to thread b: exactly those
+  // anchored in its contact range, since the list is in anchor order
+  // (Neighbours::build_pairs).
   split_pairs_.assign(nT + 1, np);
   split_pairs_[0] = 0;
   for (std::size_t b = 1; b < nT; ++b)
