@@ -355,6 +355,8 @@ TEST(PairList, TwoThreadRebuildsEqualOneThreadRebuildsAfterRemovalsAndMoves) {
   // last rebuild's dense-grid entries cleared before this one's are set.
   // Dead grains (dropped by the rebuild) and a second rebuild over moved
   // grains exercise all three; the store and the lists must match one thread's.
+  // The lists must also be in anchor order (the larger slot non-decreasing):
+  // the step gives each thread the pairs anchored in its slot range as one range.
   ParticleStore a = make_store(build_target(3.0).r0, random_grains(4000, 13.0, 31), 32);
   ParticleStore b = a;
   PairList pa, pb;
@@ -378,29 +380,10 @@ TEST(PairList, TwoThreadRebuildsEqualOneThreadRebuildsAfterRemovalsAndMoves) {
     ASSERT_EQ(pa.i, pb.i);
     ASSERT_EQ(pa.j, pb.j);
     ASSERT_EQ(pa.inc, pb.inc);
-  }
-}
-
-TEST(PairList, PairsAreInAnchorOrderSoThatEachThreadsPairsAreOneRange) {
-  // The step gives each thread the pairs anchored (larger slot) in its slot
-  // range as one contiguous range: after every rebuild, on 1 and 2 threads,
-  // the anchors must be non-decreasing, and the same lists on both.
-  ParticleStore a = make_store(build_target(3.0).r0, random_grains(4000, 13.0, 33), 32);
-  ParticleStore b = a;
-  PairList pa, pb;
-  Neighbours na(1.0, 0.3), nb(1.0, 0.3);
-  for (int round = 0; round < 2; ++round) {
-    for (ParticleStore* ps : {&a, &b})
-      for (std::size_t s = ps->n_wall; s < ps->size(); ++s) ps->z[s] += 0.1 * std::cos(double(ps->id[s]));
-    na.rebuild(a, pa, 1);
-    nb.rebuild(b, pb, 2);
-    ASSERT_GT(pa.size(), 1000u);
     std::size_t descents = 0;
     for (std::size_t p = 1; p < pa.size(); ++p)
       descents += std::max(pa.i[p], pa.j[p]) < std::max(pa.i[p - 1], pa.j[p - 1]);
-    EXPECT_EQ(descents, 0u) << "rebuild " << round;
-    ASSERT_EQ(pa.i, pb.i);
-    ASSERT_EQ(pa.j, pb.j);
+    EXPECT_EQ(descents, 0u) << "not in anchor order";
   }
 }
 
