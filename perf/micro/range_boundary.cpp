@@ -1,0 +1,107 @@
+// What the boundary between two threads' slot ranges costs on this VM
+// (perf/STEP.md, tenth session). Two threads update their halves of 24
+// separately allocated arrays in place (an AB2-like pass, 256 slots per
+// timed chunk, spin barrier per iteration), as the step's gather + AB2
+// does. Nothing is shared but the range boundary, yet the first chunk of
+// thread 1 costs ~4x the others: thread 0's ascending streams end at the
+// cut, the hardware prefetchers run on past it into lines that thread 1
+// writes, and each of those lines then has to come back. With thread 0
+// running its range downwards ("down"), the prefetchers run away from the
+// cut and the first chunk of thread 1 costs what the others do. "reads"
+// adds what the step has on top: thread 1 reads 300 random slots of
+// thread 0's last 600 (the far ends of pairs that straddle the cut), and
+// thread 0's last chunks slow down the same way.
+//
+//   build/bench/micro_range_boundary up|down|reads   (built with the benchmarks)
+#include <omp.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <vector>
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
+
+namespace {
+constexpr std::size_t kSlots = 6800, kCut = 3392, kChunk = 256;  // the impact flow's ~6,800 active slots
+constexpr int kArrays = 24, kSteps = 20000;
+
+struct SpinBarrier {  // as engine/spin_barrier.hpp
+  alignas(64) std::atomic<unsigned> count{0};
+  alignas(64) std::atomic<unsigned> generation{0};
+  void wait(unsigned n) {
+    const unsigned gen = generation.load(std::memory_order_acquire);
+    if (count.fetch_add(1, std::memory_order_acq_rel) + 1 == n) {
+      count.store(0, std::memory_order_relaxed);
+      generation.store(gen + 1, std::memory_order_release);
+      return;
+    }
+    while (generation.load(std::memory_order_acquire) == gen) {
+#if defined(__x86_64__)
+      _mm_pause();
+#endif
+    }
+  }
+};
+}  // namespace
+
+int main(int argc, char** argv) {
+  const char* mode = argc > 1 ? argv[1] : "up";
+  const bool down = std::strcmp(mode, "down") == 0, reads = std::strcmp(mode, "reads") == 0;
+  if (!down && !reads && std::strcmp(mode, "up") != 0) {
+    std::fprintf(stderr, "usage: %s up|down|reads\n", argv[0]);
+    return 2;
+  }
+  // 64-byte aligned and staggered like engine/particles.hpp's StaggeredArray.
+  std::vector<double*> a(kArrays);
+  for (int k = 0; k < kArrays; ++k) {
+    a[k] = static_cast<double*>(std::aligned_alloc(64, (kSlots + 64 * kArrays + 64) * sizeof(double))) + 8 * k + 8;
+    for (std::size_t i = 0; i < kSlots; ++i) a[k][i] = 1.0 + 1e-6 * double(i);
+  }
+  std::vector<unsigned> far_ends(300);
+  std::srand(7);
+  for (auto& s : far_ends) s = unsigned(kCut - 1 - std::size_t(std::rand()) % 600);
+  const std::size_t chunks = (kSlots + kChunk - 1) / kChunk + 2;
+  std::vector<double> seconds(2 * chunks, 0.0);
+  SpinBarrier barrier;
+  double sink = 0;
+#pragma omp parallel num_threads(2) reduction(+ : sink)
+  {
+    const int t = omp_get_thread_num();
+    const std::size_t b = t == 0 ? 0 : kCut, e = t == 0 ? kCut : kSlots, n_chunks = (e - b + kChunk - 1) / kChunk;
+    auto update = [&](std::size_t i) {
+      for (int k = 0; k < kArrays; k += 2) a[k][i] = a[k][i] * 0.999999 + a[k + 1][i] * 1e-7;
+    };
+    for (int step = 0; step < kSteps; ++step) {
+      if (reads && t == 1)
+        for (unsigned s : far_ends)
+          for (int k = 0; k < 9; ++k) sink += a[k][s];
+      barrier.wait(2);
+      for (std::size_t c = 0; c < n_chunks; ++c) {
+        const bool reverse = down && t == 0;
+        const std::size_t cb = b + kChunk * (reverse ? n_chunks - 1 - c : c), ce = std::min(e, cb + kChunk);
+        const double t0 = omp_get_wtime();
+        if (reverse) {
+          for (std::size_t i = ce; i-- > cb;) update(i);
+        } else {
+          for (std::size_t i = cb; i < ce; ++i) update(i);
+        }
+        seconds[std::size_t(t) * chunks + (cb - b) / kChunk] += omp_get_wtime() - t0;
+      }
+      barrier.wait(2);
+    }
+  }
+  std::printf("%s: ns per slot and step, by chunk (the cut is at slot %zu)\n", mode, kCut);
+  for (int t = 0; t < 2; ++t) {
+    const std::size_t b = t == 0 ? 0 : kCut, e = t == 0 ? kCut : kSlots;
+    for (std::size_t cb = b; cb < e; cb += kChunk) {
+      const std::size_t ce = std::min(e, cb + kChunk);
+      std::printf("  thread %d slots %4zu-%4zu %6.2f\n", t, cb, ce,
+                  1e9 * seconds[std::size_t(t) * chunks + (cb - b) / kChunk] / kSteps / double(ce - cb));
+    }
+  }
+  return sink == 42.0;
+}
