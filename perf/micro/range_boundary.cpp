@@ -16,36 +16,16 @@
 #include <omp.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <vector>
-#if defined(__x86_64__)
-#include <immintrin.h>
-#endif
+
+#include "engine/spin_barrier.hpp"
 
 namespace {
 constexpr std::size_t kSlots = 6800, kCut = 3392, kChunk = 256;  // the impact flow's ~6,800 active slots
 constexpr int kArrays = 24, kSteps = 20000;
-
-struct SpinBarrier {  // as engine/spin_barrier.hpp
-  alignas(64) std::atomic<unsigned> count{0};
-  alignas(64) std::atomic<unsigned> generation{0};
-  void wait(unsigned n) {
-    const unsigned gen = generation.load(std::memory_order_acquire);
-    if (count.fetch_add(1, std::memory_order_acq_rel) + 1 == n) {
-      count.store(0, std::memory_order_relaxed);
-      generation.store(gen + 1, std::memory_order_release);
-      return;
-    }
-    while (generation.load(std::memory_order_acquire) == gen) {
-#if defined(__x86_64__)
-      _mm_pause();
-#endif
-    }
-  }
-};
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -66,7 +46,7 @@ int main(int argc, char** argv) {
   for (auto& s : far_ends) s = unsigned(kCut - 1 - std::size_t(std::rand()) % 600);
   const std::size_t chunks = (kSlots + kChunk - 1) / kChunk + 2;
   std::vector<double> seconds(2 * chunks, 0.0);
-  SpinBarrier barrier;
+  granjet::SpinBarrier barrier;
   double sink = 0;
 #pragma omp parallel num_threads(2) reduction(+ : sink)
   {
