@@ -5,6 +5,7 @@
 // cheap system call (getppid). The difference to "none" is the cost of the
 // synchronisation, including what it does to the caches and TLB.
 //
+//   build/bench/micro_sync_cost (built with the benchmarks, with the engine's OpenMP runtime), or
 //   g++ -O3 -march=native -fopenmp perf/micro/sync_cost.cpp -o /tmp/sync_cost
 //   /tmp/sync_cost N T ITERS none|barrier|syscall
 //   e.g. for m in none barrier syscall; do /tmp/sync_cost 6000 2 40000 $m; done
