@@ -421,13 +421,13 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
   anchor_count_.assign(na + 1, 0);
   for (int t = 0; t < used; ++t) {
     const auto& tp = thread_pairs_[std::size_t(t)];
-    for (std::size_t k = 0; k < tp.n; ++k) ++anchor_count_[std::max(tp.i[k], tp.j[k]) + 1];
+    for (std::size_t k = 0; k < tp.n; ++k) ++anchor_count_[pair_anchor(tp.i[k], tp.j[k]) + 1];
   }
   for (std::size_t s = 0; s < na; ++s) anchor_count_[s + 1] += anchor_count_[s];
   for (int t = 0; t < used; ++t) {
     const auto& tp = thread_pairs_[std::size_t(t)];
     for (std::size_t k = 0; k < tp.n; ++k) {
-      const std::uint32_t o = anchor_count_[std::max(tp.i[k], tp.j[k])]++;
+      const std::uint32_t o = anchor_count_[pair_anchor(tp.i[k], tp.j[k])]++;
       pl.i[o] = tp.i[k], pl.j[o] = tp.j[k];
     }
   }

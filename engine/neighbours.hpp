@@ -3,12 +3,18 @@
 // grains' ids.
 #pragma once
 #include <cstddef>
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
 #include "engine/particles.hpp"
 
 namespace granjet {
+
+/// The slot a pair is anchored at: the larger one (a grain's; walls hold the
+/// low slots). The pair list is in anchor order, and a step's thread computes
+/// the pairs anchored in its slot range (Simulation::plan_splits).
+inline std::uint32_t pair_anchor(std::uint32_t i, std::uint32_t j) { return std::max(i, j); }
 
 /// Candidate pairs within d + skin, each stored canonically (i the smaller
 /// id), in anchor order (the larger slot; within an anchor, the Morton

@@ -341,7 +341,7 @@ void Simulation::plan_splits(int T) {
   for (std::size_t s = 0; s < nw; ++s) cost_c_[s] += kWallC, cost_a_[s] += kWallA;
   anchored_.assign(na, 0);
   for (std::size_t p = 0; p < np; ++p) {
-    const std::uint32_t anchor = std::max(pl_.i[p], pl_.j[p]);
+    const std::uint32_t anchor = pair_anchor(pl_.i[p], pl_.j[p]);
     cost_c_[anchor] += kPair + (pl_.touch[p] ? kTouch : 0.0);
     ++anchored_[anchor];
     if (pl_.touch[p]) cost_a_[pl_.i[p]] += kInc, cost_a_[pl_.j[p]] += kInc;
