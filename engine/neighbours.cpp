@@ -33,21 +33,6 @@ std::size_t table_size_for(std::size_t n) {
 
 }  // namespace
 
-bool Neighbours::needs_rebuild(const ParticleStore& ps) const {
-  const double lim2 = 0.25 * skin_ * skin_;
-  const std::size_t n = ps.n_active();
-  const double *x = ps.x.data(), *y = ps.y.data(), *z = ps.z.data();
-  const double *xr = ps.x_ref.data(), *yr = ps.y_ref.data(), *zr = ps.z_ref.data();
-  const std::uint8_t* alive = ps.alive.data();
-  int moved = 0;
-#pragma omp parallel for schedule(static) reduction(| : moved)
-  for (std::size_t s = 0; s < n; ++s) {
-    const double dx = x[s] - xr[s], dy = y[s] - yr[s], dz = z[s] - zr[s];
-    moved |= (alive[s] && dx * dx + dy * dy + dz * dz > lim2) ? 1 : 0;
-  }
-  return moved != 0;
-}
-
 void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
   // Keep the surviving contacts' history, keyed by ids: slots change below.
   hist_keys_.assign(table_size_for(pl.touching.size() + 1), kEmpty);

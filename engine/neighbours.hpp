@@ -59,10 +59,6 @@ class Neighbours {
   /// The incidence lists of pl over the slots of ps (also after a restore).
   void build_incidences(const ParticleStore& ps, PairList& pl, int threads = 1);
 
-  /// True when any live particle of the active slots moved more than skin/2
-  /// since the last rebuild (a serial reference; the step fuses it into AB2).
-  bool needs_rebuild(const ParticleStore& ps) const;
-
   std::int64_t rebuilds() const { return rebuilds_; }
   std::int64_t cells() const { return n_cells_; }
   double skin() const { return skin_; }

@@ -63,6 +63,7 @@ struct Accumulators {
   // Throughput record (/performance): summed over the sessions of a resumed
   // run; threads and kernel of the last session.
   double wall_seconds = 0;
+  std::int64_t rebuilds = 0;  // pair-list rebuilds during the steps
   std::int64_t sessions = 0, threads = 0;
   std::string kernel;
 };
@@ -316,6 +317,7 @@ void write_performance(h5::Node g, const Accumulators& acc) {
   g.attr("wall_seconds", acc.wall_seconds);
   g.attr("particle_steps", acc.particle_steps);
   g.attr("particle_steps_per_s", acc.wall_seconds > 0 ? acc.particle_steps / acc.wall_seconds : 0.0);
+  g.attr("rebuilds", acc.rebuilds);
   g.attr("sessions", acc.sessions);
   g.attr("threads", acc.threads);
   g.attr("kernel", acc.kernel);
@@ -380,6 +382,13 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
     const auto& ps = sim.particles();
     st.attr("n_wall", std::int64_t(ps.n_wall));
     st.attr("n_rigid", std::int64_t(ps.n_rigid));  // run.rigid_jet: the rigid tail of the slots
+    // The rebuild criterion's frame (Simulation::ReferenceDrift), so that a
+    // resumed run rebuilds at the same steps as one that was not stopped.
+    const auto& drift = sim.reference_drift();
+    st.attr("drift_ux", drift.u[0]);
+    st.attr("drift_uy", drift.u[1]);
+    st.attr("drift_uz", drift.u[2]);
+    st.attr("drift_step", drift.step);
     auto pg = st.group("particles");
     std::size_t k = 0;
     const auto& names = ParticleStore::double_field_names();
@@ -406,6 +415,7 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
     ac.attr("fz_steps", acc.fz_steps);
     ac.attr("particle_steps", acc.particle_steps);
     ac.attr("wall_seconds", acc.wall_seconds);
+    ac.attr("rebuilds", acc.rebuilds);
     ac.attr("sessions", acc.sessions);
     write_timeseries(f.group("timeseries"), acc.ts);
     {
@@ -474,6 +484,16 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   for (std::size_t p = 0; p < pl.i.size(); ++p)
     if (pl.touch[p]) pl.touching.push_back(std::uint32_t(p));
   sim.rebuild_incidences();
+  // A checkpoint without it (written before the drift existed) resumes in
+  // the lab frame: the criterion holds in any frame, only its steps differ.
+  Simulation::ReferenceDrift drift;
+  if (st.has_attr("drift_step")) {
+    drift.u = {st.attr_double("drift_ux"), st.attr_double("drift_uy"), st.attr_double("drift_uz")};
+    drift.step = st.attr_int("drift_step");
+  } else {
+    drift.step = st.attr_int("step");
+  }
+  sim.restore_reference_drift(drift);
   sim.restore_counters(st.attr_int("step"), st.attr_int("first_step") != 0, st.attr_int("grains_alive"));
 
   auto ac = st.open_group("accumulators");
@@ -485,6 +505,7 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   acc.fz_steps = ac.attr_int("fz_steps");
   acc.particle_steps = ac.attr_double("particle_steps");
   acc.wall_seconds = ac.has_attr("wall_seconds") ? ac.attr_double("wall_seconds") : 0.0;  // older checkpoints: unknown
+  acc.rebuilds = ac.has_attr("rebuilds") ? ac.attr_int("rebuilds") : 0;
   acc.sessions = ac.has_attr("sessions") ? ac.attr_int("sessions") : 0;
   auto ts = f.open_group("timeseries");
   acc.ts.t = ts.read_double("t");
@@ -787,10 +808,14 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
   const std::int64_t step_begin = sim.step_index();
   const double particle_steps_begin = acc.particle_steps;
   const double wall_before = acc.wall_seconds;
+  const std::int64_t rebuilds_before = acc.rebuilds, rebuilds_begin = sim.neighbours().rebuilds();
   acc.sessions += 1;
   acc.threads = threads;
   acc.kernel = kernel_path_name(sim.kernel());
-  auto stamp = [&]() { acc.wall_seconds = wall_before + std::chrono::duration<double>(clock::now() - t0).count(); };
+  auto stamp = [&]() {
+    acc.wall_seconds = wall_before + std::chrono::duration<double>(clock::now() - t0).count();
+    acc.rebuilds = rebuilds_before + (sim.neighbours().rebuilds() - rebuilds_begin);
+  };
   auto progress = [&](bool final_line) {
     const double wall = std::chrono::duration<double>(clock::now() - t0).count();
     const double rate = wall > 0 ? double(sim.step_index() - step_begin) / wall : 0.0;
@@ -883,10 +908,10 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
     char line[320];
     std::snprintf(line, sizeof line,
                   "%sphases, thread %zu: %lld steps; contacts %.2f s (%.2f ns/pair, %.0f pairs/step); barrier %.2f s; "
-                  "gather+AB2 %.2f s (%.2f ns/slot); rebuilds %.2f s\n",
+                  "gather+AB2 %.2f s (%.2f ns/slot); rebuilds %.2f s (%lld)\n",
                   req.label.c_str(), t, (long long)ph.steps, ph.contacts, per(ph.contacts, ph.pairs),
                   ph.steps ? ph.pairs / double(ph.steps) : 0.0, ph.barrier, ph.integrate, per(ph.integrate, ph.slots),
-                  ph.rebuild);
+                  ph.rebuild, (long long)(t == 0 ? acc.rebuilds : 0));
     err << line;
   }
   return result;

@@ -277,11 +277,39 @@ void Simulation::set_rigid_slack(int threads) {
   }
 }
 
+// u: the centre of the box of the active slots' velocities, a cheap stand-in
+// for the centre of their smallest enclosing ball (0.77 against 0.70 u0 in
+// the t = 100 state, where the fastest slot moves at 1.04 u0 in the lab).
+// Min and max are exact in any order, so u does not depend on the threads.
+void Simulation::set_reference_drift(int threads) {
+  const std::int64_t na = std::int64_t(ps_.n_active());
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  double lx = inf, ly = inf, lz = inf, hx = -inf, hy = -inf, hz = -inf;
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1) \
+    reduction(min : lx, ly, lz) reduction(max : hx, hy, hz)
+  for (std::int64_t s = 0; s < na; ++s) {
+    if (!ps_.alive[s]) continue;
+    lx = std::min(lx, ps_.vx[s]), ly = std::min(ly, ps_.vy[s]), lz = std::min(lz, ps_.vz[s]);
+    hx = std::max(hx, ps_.vx[s]), hy = std::max(hy, ps_.vy[s]), hz = std::max(hz, ps_.vz[s]);
+  }
+  const double lo[3] = {lx, ly, lz}, hi[3] = {hx, hy, hz};
+  // No live slot (or a non-finite velocity, which the blow-up check reports): the lab frame.
+  for (int k = 0; k < 3; ++k)
+    drift_.u[k] = std::isfinite(lo[k] + hi[k]) && !lab_frame_rebuilds_ ? 0.5 * (lo[k] + hi[k]) : 0.0;
+  drift_.step = step_;
+}
+
+std::array<double, 3> Simulation::drift_offset(std::int64_t step) const {
+  const double t = double(step - drift_.step) * derived_.contact.dt;
+  return {drift_.u[0] * t, drift_.u[1] * t, drift_.u[2] * t};
+}
+
 void Simulation::rebuild() {
   // As many threads as a step takes (the release adds active slots).
   if (rigid_jet_ && ps_.n_rigid > 0) release_rigid(step_threads());
   const int T = step_threads();
   nb_.rebuild(ps_, pl_, T);
+  set_reference_drift(T);
   set_rigid_slack(T);
   refresh_xyz4(T);
   ++pairs_epoch_;
@@ -398,10 +426,12 @@ bool Simulation::rebuild_due_serial() const {
   const bool rigid = ps_.n_rigid > 0;
   const double dz_rigid = rigid ? ps_.z[na] - ps_.z_ref[na] : 0.0;
   if (rigid_front_near_floor()) return true;
+  const auto c = drift_offset(step_);
   for (std::size_t s = 0; s < na; ++s) {
     if (!ps_.alive[s]) continue;
     const double dx = ps_.x[s] - ps_.x_ref[s], dy = ps_.y[s] - ps_.y_ref[s], dz = ps_.z[s] - ps_.z_ref[s];
-    if (dx * dx + dy * dy + dz * dz > lim2) return true;
+    const double ex = dx - c[0], ey = dy - c[1], ez = dz - c[2];
+    if (ex * ex + ey * ey + ez * ez > lim2) return true;
     if (!rigid) continue;
     const double slack = ps_.rigid_slack[s], dzr = dz - dz_rigid;
     if (slack >= 0.0 ? dx * dx + dy * dy + dzr * dzr > slack * slack : !lattice_state(s)) return true;
@@ -891,6 +921,7 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
 
   const double r2_out = derived_.R_out * derived_.R_out, z_min = derived_.z_min;
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();
+  const auto c = drift_offset(step_ + 1);  // the positions AB2 just wrote are those of step_ + 1
   const bool rigid = ps_.n_rigid > 0;
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
   const double *xr = ps_.x_ref.data(), *yr = ps_.y_ref.data(), *zr = ps_.z_ref.data();
@@ -916,7 +947,8 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
     for (unsigned m = out; m; m &= m - 1) sc.leaving_slots.push_back(std::uint32_t(s + unsigned(__builtin_ctz(m))));
     const unsigned keep = live & ~out;
     const T dx = X - kernels::load<T>(xr + s), dy = Y - kernels::load<T>(yr + s), dz = Z - kernels::load<T>(zr + s);
-    unsigned mv = kernels::lane_bits(dx * dx + dy * dy + dz * dz > T(lim2));
+    const T ex = dx - T(c[0]), ey = dy - T(c[1]), ez = dz - T(c[2]);
+    unsigned mv = kernels::lane_bits(ex * ex + ey * ey + ez * ez > T(lim2));
     if (rigid) {
       const T sl = kernels::load<T>(slack + s), dzr = dz - T(dz_rigid);
       const unsigned pos = kernels::lane_bits(sl >= T(0.0));

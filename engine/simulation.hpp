@@ -120,6 +120,13 @@ class Simulation {
     test_cut_c_ = contact, test_cut_a_ = integrate;
     split_threads_ = 0;
   }
+  /// Tests: on, the rebuild criterion measures displacements in the lab
+  /// (ReferenceDrift u = 0), as before the drift frame. The run must not change.
+  void set_lab_frame_rebuilds_for_tests(bool on) {
+    lab_frame_rebuilds_ = on;
+    if (on) drift_.u = {0.0, 0.0, 0.0};  // also for the constructor's list
+    rebuild_known_ = false;
+  }
   /// Tests: off, every grain slot takes the full AB2 update, also in free
   /// flight (kernels::ab2_grain_slots). The run must not change.
   void set_free_flight_ab2_for_tests(bool on) { free_flight_ab2_ = on; }
@@ -138,6 +145,24 @@ class Simulation {
   std::vector<Removal>& removals_mut() { return removals_; }
   /// After a checkpoint was read into particles_mut()/pairs_mut().
   void restore_counters(std::int64_t step, bool first_step, std::int64_t grains_alive);
+  /// The frame in which the rebuild criterion measures displacements. A
+  /// pair outside d + skin at a rebuild is still apart while every slot's
+  /// displacement differs from one common vector c by at most skin/2 (the
+  /// triangle inequality: |d_i - d_j| <= |d_i - c| + |d_j - c|), whatever c
+  /// is. The lab's c = 0 lets the fastest grains (the column falling at
+  /// ~u0) force a rebuild every ~66 steps; c = u (n - step) dt, with u the
+  /// centre of the box of the active slots' velocities at the rebuild,
+  /// makes the same test pass for longer (perf/STEP.md, eleventh session).
+  struct ReferenceDrift {
+    std::array<double, 3> u{};  // u0
+    std::int64_t step = 0;      // step_index() of the rebuild
+  };
+  const ReferenceDrift& reference_drift() const { return drift_; }
+  /// After a checkpoint (before restore_counters: both drop the cached rebuild decision).
+  void restore_reference_drift(const ReferenceDrift& d) {
+    drift_ = d;
+    rebuild_known_ = false;
+  }
   bool first_step_pending() const { return first_step_; }
   /// Recomputes the incidence lists of the current pair list (after a restore).
   void rebuild_incidences();
@@ -166,6 +191,8 @@ class Simulation {
   double rigid_reach() const;
   bool rigid_front_near_floor() const;
   bool rebuild_due_serial() const;
+  std::array<double, 3> drift_offset(std::int64_t step) const;  // c at positions of step `step`
+  void set_reference_drift(int threads);
   int step_threads() const;
   template <class B> void run_step();
   template <class T> void contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end);
@@ -199,6 +226,7 @@ class Simulation {
   std::vector<std::uint8_t> force_history_;
   bool force_history_valid_ = false;
   bool free_flight_ab2_ = true;  // set_free_flight_ab2_for_tests
+  bool lab_frame_rebuilds_ = false;  // set_lab_frame_rebuilds_for_tests
   std::vector<double> tail_r2_back_;  // rigid_radius2: max x^2 + y^2 over the tail's last m slots
   bool tail_r2_valid_ = false;
   PairList pl_;
@@ -230,6 +258,7 @@ class Simulation {
   StepFilter observe_when_;
   double blowup_r2_min_ = -1.0, blowup_v2_max_ = 0.0;  // check_blowup's limits, squared
   bool suspect_ = false;
+  ReferenceDrift drift_;
   std::int64_t step_ = 0, step0_ = 0;
   std::int64_t grains_alive_ = 0, grains_total_ = 0;
   std::size_t threads_in_step_ = 1;

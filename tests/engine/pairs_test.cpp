@@ -437,6 +437,75 @@ TEST(PairList, HistorySurvivesRebuildKeyedByIds) {
 
 // --- the step loop ---------------------------------------------------------
 
+// --- the rebuild criterion's frame (Simulation::ReferenceDrift) ------------
+
+// Rebuilds of `steps` steps of a run from `g`, in the drift frame or the lab's.
+std::int64_t rebuilds_of(const InitialGrains& g, const Config& cfg, std::int64_t steps, bool lab) {
+  Simulation sim(cfg, scenes::derived_for_initial(cfg), &g);
+  sim.set_lab_frame_rebuilds_for_tests(lab);
+  const std::int64_t before = sim.neighbours().rebuilds();
+  for (std::int64_t k = 0; k < steps; ++k) sim.step();
+  return sim.neighbours().rebuilds() - before;
+}
+
+TEST(ReferenceDrift, ACloudInUniformMotionIsNeverRebuiltInItsFrame) {
+  // 30 grains 1.5 apart (no contact) all at V = (3, 1, 0.5): every slot's
+  // displacement is the frame's, up to the round-off of the AB2 sums. In the
+  // lab they move skin/2 = 0.15 every ceil(0.15 / (|V| dt)) steps.
+  const scenes::ThreadCount one_thread(1);
+  const Config cfg = scenes::config_without_target({"run.steps=1000000"});
+  InitialGrains g = scenes::fcc_cluster(30, 1.5, 0.05, 0.0, 0.0, 3);
+  for (auto& v : g.v) v = {3.0, 1.0, 0.5};
+  const double dt = scenes::derived_for_initial(cfg).contact.dt;
+  const std::int64_t steps = 2000;
+  const std::int64_t every = std::int64_t(std::ceil(0.15 / (std::sqrt(10.25) * dt)));
+  EXPECT_EQ(rebuilds_of(g, cfg, steps, false), 0);
+  EXPECT_NEAR(double(rebuilds_of(g, cfg, steps, true)), double(steps / every), 1.0) << "every " << every;
+}
+
+TEST(ReferenceDrift, ACollisionIsTheSameBitForBitAsWithTheLabFrame) {
+  // A cluster at rest hit by one shot at (-2, 0.3, 0): the frame moves at
+  // about half the shot's velocity, and the runs differ in when they rebuild
+  // but in no bit of the dynamics (a missed pair would change them).
+  const scenes::ThreadCount one_thread(1);
+  const Config cfg = scenes::config_without_target({"run.steps=1000000"});
+  InitialGrains g = scenes::fcc_cluster(60, 1.0, 0.02, 0.1, 0.1, 5);
+  const InitialGrains shot = scenes::fcc_cluster(20, 1.0, 0.02, 0.1, 0.1, 6);
+  for (std::size_t k = 0; k < shot.id.size(); ++k) {
+    g.id.push_back(shot.id[k] + 60);
+    g.x.push_back({shot.x[k][0] + 6.5, shot.x[k][1], shot.x[k][2]});
+    g.v.push_back({shot.v[k][0] - 2.0, shot.v[k][1] + 0.3, shot.v[k][2]});
+    g.w.push_back(shot.w[k]);
+  }
+  std::vector<std::vector<double>> final_state;
+  std::vector<std::int64_t> rebuilds, touching;
+  for (bool lab : {false, true}) {
+    Simulation sim(cfg, scenes::derived_for_initial(cfg), &g);
+    sim.set_lab_frame_rebuilds_for_tests(lab);
+    std::int64_t touch = 0;
+    sim.set_observer([&](const Simulation& s) { touch += s.contacts(); });
+    const std::int64_t before = sim.neighbours().rebuilds();
+    for (int k = 0; k < 3000; ++k) sim.step();
+    rebuilds.push_back(sim.neighbours().rebuilds() - before);
+    touching.push_back(touch);
+    const ParticleStore& ps = sim.particles();
+    std::vector<double> st(7 * g.id.size(), 0.0);
+    for (std::size_t s = 0; s < ps.size(); ++s) {
+      const double f[] = {ps.x[s], ps.y[s], ps.z[s], ps.vx[s], ps.vy[s], ps.vz[s], ps.wx[s]};
+      for (int c = 0; c < 7; ++c) st[7 * ps.id[s] + std::size_t(c)] = f[c];
+    }
+    final_state.push_back(st);
+  }
+  double shot_vx = 0;  // the shot's mean x velocity at the end, -2 before the hit
+  for (std::size_t k = 60; k < g.id.size(); ++k) shot_vx += final_state[0][7 * k + 3] / double(g.id.size() - 60);
+  EXPECT_GT(shot_vx, -1.5) << "the shot must hit the cluster";
+  RecordProperty("rebuilds", std::to_string(rebuilds[0]) + " (lab " + std::to_string(rebuilds[1]) + ")");
+  EXPECT_LT(rebuilds[0], rebuilds[1]) << "the frame should rebuild less often than the lab";
+  EXPECT_EQ(touching[0], touching[1]);
+  for (std::size_t k = 0; k < final_state[0].size(); ++k)
+    ASSERT_EQ(final_state[0][k], final_state[1][k]) << "grain " << k / 7 << " field " << k % 7;
+}
+
 TEST(StickingContact, ForcesAreTheSameWhateverTheSkin) {
   // A soft contact (k_n = 5: t_c = 1, 200 steps at dt = 0.005 t_c) pressed at
   // 0.05 and sheared at 0.005 while the pair moves fast (|V| = 3.2), so that
@@ -487,7 +556,11 @@ TEST(StickingContact, ForcesAreTheSameWhateverTheSkin) {
     rebuilds.push_back(sim.neighbours().rebuilds());
     sticking_steps.push_back(stick);
   }
-  EXPECT_GT(rebuilds[0], 100) << "skin 0.05 should rebuild about every other step";
+  // The pair moves at |V| = 3.2 and the spectators are at rest, so the
+  // rebuild criterion's frame (Simulation::ReferenceDrift) moves at V/2:
+  // skin/2 = 0.025 in ~3 steps of 1.6 dt = 0.008, ~80 rebuilds in 240 steps
+  // (~150 in the lab frame).
+  EXPECT_GT(rebuilds[0], 60) << "skin 0.05 should rebuild every few steps";
   EXPECT_LT(rebuilds[1], rebuilds[0]);
   EXPECT_LT(rebuilds[2], rebuilds[1]);
   RecordProperty("rebuilds", std::to_string(rebuilds[0]) + " " + std::to_string(rebuilds[1]) + " " +
