@@ -887,8 +887,8 @@ void Simulation::gather(std::size_t begin, std::size_t end, std::size_t nt, cons
 
 // AB2 over the slots [begin, end), then the checks the end of the step needs,
 // on the new positions: grains leaving the domain (SPEC §7) and whether a
-// rebuild is due (skin/2 in the lab frame; the rigid slack relative to the
-// rigid block).
+// rebuild is due (skin/2 relative to the ReferenceDrift; the rigid slack
+// relative to the rigid block).
 template <class B>
 void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid,
                            const SlotForces& f) {
