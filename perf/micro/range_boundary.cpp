@@ -10,9 +10,13 @@
 // cut and the first chunk of thread 1 costs what the others do. "reads"
 // adds what the step has on top: thread 1 reads 300 random slots of
 // thread 0's last 600 (the far ends of pairs that straddle the cut), and
-// thread 0's last chunks slow down the same way.
+// thread 0's last chunks slow down the same way. "gap N" starts thread 1's
+// range N slots after thread 0's end (nobody touches those): 256 slots
+// (2 KB of each array) were enough for thread 1's first chunk to cost what
+// the others do (eleventh session: 13.8-16.0 ns up, 5.3 ns with 256 or 512,
+// 8.1 with 128, 10.8 with 64).
 //
-//   build/bench/micro_range_boundary up|down|reads   (built with the benchmarks)
+//   build/bench/micro_range_boundary up|down|reads|gap [N]   (built with the benchmarks)
 #include <omp.h>
 
 #include <algorithm>
@@ -24,15 +28,16 @@
 #include "engine/spin_barrier.hpp"
 
 namespace {
-constexpr std::size_t kSlots = 6800, kCut = 3392, kChunk = 256;  // the impact flow's ~6,800 active slots
+constexpr std::size_t kSlots = 6800 + 4096, kCut = 3392, kChunk = 256;  // the impact flow's ~6,800 active slots
 constexpr int kArrays = 24, kSteps = 20000;
 }  // namespace
 
 int main(int argc, char** argv) {
   const char* mode = argc > 1 ? argv[1] : "up";
   const bool down = std::strcmp(mode, "down") == 0, reads = std::strcmp(mode, "reads") == 0;
-  if (!down && !reads && std::strcmp(mode, "up") != 0) {
-    std::fprintf(stderr, "usage: %s up|down|reads\n", argv[0]);
+  const std::size_t gap = std::strcmp(mode, "gap") == 0 ? std::size_t(argc > 2 ? std::atoi(argv[2]) : 512) : 0;
+  if (!down && !reads && !gap && std::strcmp(mode, "up") != 0) {
+    std::fprintf(stderr, "usage: %s up|down|reads|gap [slots]\n", argv[0]);
     return 2;
   }
   // 64-byte aligned and staggered like engine/particles.hpp's StaggeredArray.
@@ -51,7 +56,7 @@ int main(int argc, char** argv) {
 #pragma omp parallel num_threads(2) reduction(+ : sink)
   {
     const int t = omp_get_thread_num();
-    const std::size_t b = t == 0 ? 0 : kCut, e = t == 0 ? kCut : kSlots, n_chunks = (e - b + kChunk - 1) / kChunk;
+    const std::size_t b = t == 0 ? 0 : kCut + gap, e = t == 0 ? kCut : 6800 + gap, n_chunks = (e - b + kChunk - 1) / kChunk;
     auto update = [&](std::size_t i) {
       for (int k = 0; k < kArrays; k += 2) a[k][i] = a[k][i] * 0.999999 + a[k + 1][i] * 1e-7;
     };
@@ -76,7 +81,7 @@ int main(int argc, char** argv) {
   }
   std::printf("%s: ns per slot and step, by chunk (the cut is at slot %zu)\n", mode, kCut);
   for (int t = 0; t < 2; ++t) {
-    const std::size_t b = t == 0 ? 0 : kCut, e = t == 0 ? kCut : kSlots;
+    const std::size_t b = t == 0 ? 0 : kCut + gap, e = t == 0 ? kCut : 6800 + gap;
     for (std::size_t cb = b; cb < e; cb += kChunk) {
       const std::size_t ce = std::min(e, cb + kChunk);
       std::printf("  thread %d slots %4zu-%4zu %6.2f\n", t, cb, ce,
