@@ -206,6 +206,11 @@ TEST(EndToEnd, RunFileRecordsItsWallTimeThreadsAndThroughputOverSessions) {
   auto a = File::open_read(one).open_group("performance"), b = File::open_read(two).open_group("performance");
   EXPECT_EQ(a.attr_double("particle_steps"), b.attr_double("particle_steps"));  // the same steps, split in two
   EXPECT_GE(b.attr_double("wall_seconds"), wall_first);
+  // The same rebuilds too: the checkpoint carries the rebuild criterion's
+  // frame (Simulation::ReferenceDrift), so the resumed run rebuilds where
+  // the uninterrupted one did.
+  EXPECT_GT(a.attr_int("rebuilds"), 10);
+  EXPECT_EQ(a.attr_int("rebuilds"), b.attr_int("rebuilds"));
 }
 
 TEST(EndToEnd, BadInputExitsTwoNamingTheKeyAndWritesNothing) {
