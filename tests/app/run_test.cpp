@@ -10,6 +10,8 @@
 #include <fstream>
 #include <string>
 
+#include <hdf5.h>
+
 #include "engine/io_hdf5.hpp"
 
 namespace fs = std::filesystem;
@@ -177,6 +179,37 @@ TEST(EndToEnd, InterruptedRunResumesToTheSameDatasets) {
   ASSERT_EQ(p.status, 0) << p.output;
   EXPECT_FALSE(fs::exists(out + ".ckpt"));
   expect_same_datasets(ref, out, kCompared);
+}
+
+// A checkpoint from before the rebuild criterion had a drifting frame has no
+// /state drift_* attributes: it resumes in the lab frame, which is also exact
+// (Simulation::ReferenceDrift), so the dynamics are the same bit for bit; only
+// sums that follow the slot order (kinetic energy, the analyser's) may differ
+// in their last bits.
+TEST(EndToEnd, CheckpointWithoutTheDriftFrameResumesToTheSameDynamics) {
+  TempDir dir;
+  const auto ref = dir / "ref.h5", out = dir / "old.h5";
+  const std::string jet = kSmallJet + kOneThread + "--set jet.grains=600 --set run.t_max=100 ";
+  ASSERT_EQ(run(jet + "--output " + ref).status, 0);
+  const std::string args = jet + "--set output.checkpoint_every=5 --output " + out;
+  const std::string cmd = "GRANJET_INTERRUPT_AT_STEP=20000 " + std::string(GRANJET_BINARY) + " " + args + " >/dev/null 2>&1";
+  ASSERT_EQ(WEXITSTATUS(std::system(cmd.c_str())), 130);
+  const std::string ckpt = out + ".ckpt";
+  ASSERT_TRUE(fs::exists(ckpt));
+  {
+    const hid_t f = H5Fopen(ckpt.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    const hid_t st = H5Gopen2(f, "state", H5P_DEFAULT);
+    ASSERT_GE(st, 0);
+    for (const char* a : {"drift_ux", "drift_uy", "drift_uz", "drift_step"}) EXPECT_GE(H5Adelete(st, a), 0) << a;
+    H5Gclose(st);
+    H5Fclose(f);
+  }
+  const auto p = run(args);
+  ASSERT_EQ(p.status, 0) << p.output;
+  expect_same_datasets(ref, out,
+                       {"final/x", "final/v", "final/w", "final/id", "timeseries/contacts", "timeseries/grains",
+                        "ejecta/removed/t", "ejecta/removed/x", "ejecta/removed/v", "ejecta/psi_counts"});
 }
 
 // /performance: what a user tracking throughput reads from the file itself,
