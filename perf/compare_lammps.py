@@ -78,6 +78,38 @@ def cpu_model() -> str:
     return "unknown"
 
 
+def cpu_facts() -> dict:
+    """What tells two machines with the same model name apart (this VM has
+    been an AMD EPYC of family 25, AVX2 only, and of family 26 with AVX-512,
+    both named "AMD EPYC"; granjet is ~2.5x slower per step on the first)."""
+    facts: dict = {}
+    try:
+        with open("/proc/cpuinfo") as f:
+            first = f.read().split("\n\n", 1)[0]
+        kv = {k.strip(): v.strip() for k, _, v in (ln.partition(":") for ln in first.splitlines())}
+        facts["family"] = int(kv.get("cpu family", "-1"))
+        facts["model"] = int(kv.get("model", "-1"))
+        facts["mhz"] = float(kv.get("cpu MHz", "nan"))
+        flags = set(kv.get("flags", "").split())
+        facts["simd"] = "avx512f" if "avx512f" in flags else ("avx2" if "avx2" in flags else "sse")
+    except (OSError, ValueError):
+        pass
+    try:
+        for line in sh(["lscpu"]).splitlines():
+            if line.startswith("L2 cache:"):
+                facts["l2"] = line.split(":", 1)[1].strip()
+    except Exception:
+        pass
+    return facts
+
+
+def describe_cpu(f: dict) -> str:
+    if not f:
+        return "(cpu facts unavailable)"
+    return (f"family {f.get('family', '?')} model {f.get('model', '?')}, widest SIMD {f.get('simd', '?')}, "
+            f"{f.get('mhz', float('nan')):.0f} MHz, L2 {f.get('l2', '?')}")
+
+
 def fmt_cmd(cmd: list[str], env: dict | None = None) -> str:
     pre = " ".join(f"{k}={v}" for k, v in (env or {}).items())
     return (pre + " " if pre else "") + " ".join(cmd)
@@ -581,10 +613,11 @@ def main() -> int:
     if "GRANULAR" not in lmp_h:
         log("this LAMMPS has no GRANULAR package")
         return 1
-    machine = {"cpu": cpu_model(), "cores": os.cpu_count(), "loadavg_start": list(os.getloadavg()),
-               "date": _dt.datetime.now().isoformat(timespec="seconds")}
+    machine = {"cpu": cpu_model(), "cpu_facts": cpu_facts(), "cores": os.cpu_count(),
+               "loadavg_start": list(os.getloadavg()), "date": _dt.datetime.now().isoformat(timespec="seconds")}
     log("== granjet against LAMMPS: the same jet, the same cores")
     log(f"machine    {machine['cpu']}, {machine['cores']} cores, load average {machine['loadavg_start']}")
+    log(f"cpu        {describe_cpu(machine['cpu_facts'])}")
     log(f"granjet    {gj_src} (copied, sha256 {gj_sha}, tree {git_rev})\n" + "".join("           " + ln + "\n" for ln in info_txt.splitlines()[:3]).rstrip())
     log(f"compiler   {comp['version']} ({comp.get('CMAKE_BUILD_TYPE', '?')}: {comp['flags']})")
     log(f"LAMMPS     {shutil.which(a.lmp)}: {lmp_version.strip()}, {lmp_compiler}")
