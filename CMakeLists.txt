@@ -63,6 +63,31 @@ add_compile_options(-ffp-contract=off -fno-fast-math -Wall -Wextra)
 if(GRANJET_NATIVE)
   add_compile_options(-march=native)
 endif()
+# The extensions -march=native turns on here, for apps/cpu_check.cpp: a
+# native binary started on a CPU without one of them says so and exits
+# instead of dying of SIGILL at its first such instruction.
+set(GRANJET_NATIVE_ISA "")
+if(GRANJET_NATIVE)
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -march=native -dM -E -x c++ /dev/null
+                  OUTPUT_VARIABLE _granjet_macros ERROR_QUIET RESULT_VARIABLE _granjet_rc)
+  if(_granjet_rc EQUAL 0)
+    set(_granjet_isa "")
+    foreach(_pair SSE3:sse3 SSSE3:ssse3 SSE4_1:sse4.1 SSE4_2:sse4.2 SSE4A:sse4a POPCNT:popcnt AVX:avx AVX2:avx2
+                  FMA:fma FMA4:fma4 XOP:xop BMI:bmi BMI2:bmi2 AES:aes PCLMUL:pclmul VPCLMULQDQ:vpclmulqdq GFNI:gfni
+                  AVX512F:avx512f AVX512VL:avx512vl AVX512BW:avx512bw AVX512DQ:avx512dq AVX512CD:avx512cd
+                  AVX512VBMI:avx512vbmi AVX512VBMI2:avx512vbmi2 AVX512IFMA:avx512ifma AVX512VNNI:avx512vnni
+                  AVX512BITALG:avx512bitalg AVX512VPOPCNTDQ:avx512vpopcntdq AVX512BF16:avx512bf16)
+      string(REPLACE ":" ";" _kv "${_pair}")
+      list(GET _kv 0 _macro)
+      list(GET _kv 1 _name)
+      if(_granjet_macros MATCHES "#define __${_macro}__ ")
+        list(APPEND _granjet_isa ${_name})
+      endif()
+    endforeach()
+    string(JOIN "," GRANJET_NATIVE_ISA ${_granjet_isa})
+  endif()
+  message(STATUS "granjet: -march=native here enables ${GRANJET_NATIVE_ISA}")
+endif()
 if(GRANJET_SANITIZE)
   add_compile_options(-fsanitize=${GRANJET_SANITIZE} -fno-omit-frame-pointer -g)
   add_link_options(-fsanitize=${GRANJET_SANITIZE})
@@ -89,8 +114,17 @@ if(MPI_C_FOUND)
   target_compile_definitions(granjet_engine PUBLIC GRANJET_HAVE_MPI=1 OMPI_SKIP_MPICXX=1)
 endif()
 
+# Linked into every program (an object library: its start-up check runs
+# without being referenced). The later -march wins over the global native one.
+add_library(granjet_cpu_check OBJECT apps/cpu_check.cpp)
+target_include_directories(granjet_cpu_check PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(granjet_cpu_check PRIVATE GRANJET_NATIVE_ISA="${GRANJET_NATIVE_ISA}")
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  target_compile_options(granjet_cpu_check PRIVATE -march=x86-64 -mtune=generic)
+endif()
+
 add_executable(granjet apps/granjet.cpp)
-target_link_libraries(granjet PRIVATE granjet_engine CLI11::CLI11)
+target_link_libraries(granjet PRIVATE granjet_engine granjet_cpu_check CLI11::CLI11)
 target_compile_definitions(granjet PRIVATE GRANJET_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                            GRANJET_OPENMP_RUNTIME_NAME="${GRANJET_OPENMP_USED}")
 install(TARGETS granjet RUNTIME DESTINATION bin)

@@ -3,7 +3,7 @@ file(GLOB GRANJET_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bm
 foreach(src ${GRANJET_BENCH_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE granjet_engine benchmark::benchmark benchmark::benchmark_main)
+  target_link_libraries(${name} PRIVATE granjet_engine granjet_cpu_check benchmark::benchmark benchmark::benchmark_main)
 endforeach()
 
 # perf/micro: what one synchronisation and one thread-range boundary cost on

@@ -10,9 +10,10 @@ if(GRANJET_SANITIZE MATCHES "thread")
   list(FILTER GRANJET_TEST_SOURCES EXCLUDE REGEX "allocation_test\\.cpp$")
 endif()
 add_executable(granjet_tests ${GRANJET_TEST_SOURCES})
-target_link_libraries(granjet_tests PRIVATE granjet_engine GTest::gtest GTest::gtest_main)
+target_link_libraries(granjet_tests PRIVATE granjet_engine granjet_cpu_check GTest::gtest GTest::gtest_main)
 target_compile_definitions(granjet_tests PRIVATE
   GRANJET_BINARY="$<TARGET_FILE:granjet>"
+  GRANJET_NATIVE_ISA="${GRANJET_NATIVE_ISA}"
   GRANJET_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(granjet_tests granjet)
 gtest_discover_tests(granjet_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300
