@@ -60,23 +60,54 @@ find_package(toml11 REQUIRED)
 # Determinism (DESIGN.md): scalar and SIMD paths must agree bitwise, so the
 # compiler may not contract a*b+c into an FMA behind our back.
 add_compile_options(-ffp-contract=off -fno-fast-math -Wall -Wextra)
+# GRANJET_NATIVE: for this machine's CPU. Under g++ -march=native is spelt
+# out at configure time into the -march, -mtune and -m flags it stands for
+# (its cc1plus line), so that every object is compiled for the CPU the build
+# was configured on and a re-configure on another CPU changes the flags and
+# so rebuilds everything; a literal -march=native would re-resolve at every
+# compile and leave objects for two CPUs in one binary.
+set(GRANJET_ARCH_FLAGS "")
 if(GRANJET_NATIVE)
-  add_compile_options(-march=native)
+  set(GRANJET_ARCH_FLAGS -march=native)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    execute_process(COMMAND ${CMAKE_CXX_COMPILER} -march=native -E -v -x c++ /dev/null -o /dev/null
+                    OUTPUT_QUIET ERROR_VARIABLE _granjet_v RESULT_VARIABLE _granjet_rc)
+    string(REGEX MATCH "cc1plus[^\n]*" _granjet_cc1 "${_granjet_v}")
+    separate_arguments(_granjet_tokens UNIX_COMMAND "${_granjet_cc1}")
+    set(_granjet_flags "")
+    foreach(_t IN LISTS _granjet_tokens)
+      if(_t MATCHES "^-m(arch|tune)=[a-z0-9-]+$" OR _t MATCHES "^-m(no-)?[a-z0-9.]+$")
+        list(APPEND _granjet_flags ${_t})
+      endif()
+    endforeach()
+    if(_granjet_rc EQUAL 0 AND _granjet_flags MATCHES "-march=")
+      set(GRANJET_ARCH_FLAGS ${_granjet_flags})
+    endif()
+  endif()
 endif()
-# The extensions -march=native turns on here, for apps/cpu_check.cpp: a
-# native binary started on a CPU without one of them says so and exits
-# instead of dying of SIGILL at its first such instruction.
+# On every target but apps/cpu_check.cpp (through granjet_kernels, and the
+# perf/micro programs directly): an explicit -mavx2 there would survive any
+# later -march=x86-64.
+add_library(granjet_arch INTERFACE)
+target_compile_options(granjet_arch INTERFACE ${GRANJET_ARCH_FLAGS})
+# The extensions those flags turn on, for apps/cpu_check.cpp: a native
+# binary started on a CPU without one of them says so and exits instead of
+# dying of SIGILL at its first such instruction.
 set(GRANJET_NATIVE_ISA "")
 if(GRANJET_NATIVE)
-  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -march=native -dM -E -x c++ /dev/null
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} ${GRANJET_ARCH_FLAGS} -dM -E -x c++ /dev/null
                   OUTPUT_VARIABLE _granjet_macros ERROR_QUIET RESULT_VARIABLE _granjet_rc)
   if(_granjet_rc EQUAL 0)
     set(_granjet_isa "")
+    # Each name must be one apps/cpu_check.cpp's cpu_has knows (else every
+    # binary refuses every CPU, which the test suite would show at once).
     foreach(_pair SSE3:sse3 SSSE3:ssse3 SSE4_1:sse4.1 SSE4_2:sse4.2 SSE4A:sse4a POPCNT:popcnt AVX:avx AVX2:avx2
                   FMA:fma FMA4:fma4 XOP:xop BMI:bmi BMI2:bmi2 AES:aes PCLMUL:pclmul VPCLMULQDQ:vpclmulqdq GFNI:gfni
-                  AVX512F:avx512f AVX512VL:avx512vl AVX512BW:avx512bw AVX512DQ:avx512dq AVX512CD:avx512cd
-                  AVX512VBMI:avx512vbmi AVX512VBMI2:avx512vbmi2 AVX512IFMA:avx512ifma AVX512VNNI:avx512vnni
-                  AVX512BITALG:avx512bitalg AVX512VPOPCNTDQ:avx512vpopcntdq AVX512BF16:avx512bf16)
+                  LZCNT:lzcnt MOVBE:movbe F16C:f16c RDRND:rdrnd RDSEED:rdseed ADX:adx SHA:sha VAES:vaes
+                  AVXVNNI:avxvnni AVX512F:avx512f AVX512VL:avx512vl AVX512BW:avx512bw AVX512DQ:avx512dq
+                  AVX512CD:avx512cd AVX512VBMI:avx512vbmi AVX512VBMI2:avx512vbmi2 AVX512IFMA:avx512ifma
+                  AVX512VNNI:avx512vnni AVX512BITALG:avx512bitalg AVX512VPOPCNTDQ:avx512vpopcntdq
+                  AVX512BF16:avx512bf16 AVX512FP16:avx512fp16 AVX512VP2INTERSECT:avx512vp2intersect)
       string(REPLACE ":" ";" _kv "${_pair}")
       list(GET _kv 0 _macro)
       list(GET _kv 1 _name)
@@ -86,7 +117,10 @@ if(GRANJET_NATIVE)
     endforeach()
     string(JOIN "," GRANJET_NATIVE_ISA ${_granjet_isa})
   endif()
-  message(STATUS "granjet: -march=native here enables ${GRANJET_NATIVE_ISA}")
+  string(JOIN " " _granjet_arch_text ${GRANJET_ARCH_FLAGS})
+  string(LENGTH "${_granjet_arch_text}" _granjet_len)
+  string(SUBSTRING "${_granjet_arch_text}" 0 60 _granjet_arch_head)
+  message(STATUS "granjet: compiling for this CPU (${_granjet_arch_head}...), which has ${GRANJET_NATIVE_ISA}")
 endif()
 if(GRANJET_SANITIZE)
   add_compile_options(-fsanitize=${GRANJET_SANITIZE} -fno-omit-frame-pointer -g)
@@ -95,6 +129,7 @@ endif()
 
 add_library(granjet_kernels INTERFACE)
 target_include_directories(granjet_kernels INTERFACE ${PROJECT_SOURCE_DIR})
+target_link_libraries(granjet_kernels INTERFACE granjet_arch)
 # Debian's xsimd target drags in an xtl link dependency that is not installed;
 # xsimd is header-only, so take its include directories only.
 target_include_directories(granjet_kernels INTERFACE $<TARGET_PROPERTY:xsimd,INTERFACE_INCLUDE_DIRECTORIES>)
@@ -115,7 +150,7 @@ if(MPI_C_FOUND)
 endif()
 
 # Linked into every program (an object library: its start-up check runs
-# without being referenced). The later -march wins over the global native one.
+# without being referenced), and compiled without granjet_arch's flags.
 add_library(granjet_cpu_check OBJECT apps/cpu_check.cpp)
 target_include_directories(granjet_cpu_check PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(granjet_cpu_check PRIVATE GRANJET_NATIVE_ISA="${GRANJET_NATIVE_ISA}")

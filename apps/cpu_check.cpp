@@ -6,6 +6,9 @@
 #include "apps/cpu_check.hpp"
 
 #include <unistd.h>
+#if defined(__x86_64__) || defined(__i386__)
+#include <cpuid.h>
+#endif
 
 #include <cstdio>
 #include <cstdlib>
@@ -19,6 +22,27 @@ namespace granjet {
 
 bool cpu_has(const char* n) {
 #if defined(__x86_64__) || defined(__i386__)
+  // Extensions __builtin_cpu_supports does not name (in both g++ 12 and
+  // clang 14), from their CPUID bits. Without LZCNT an lzcnt runs as bsr:
+  // wrong results, not SIGILL.
+  struct Bit {
+    const char* name;
+    unsigned leaf, sub;
+    int reg;  // eax, ebx, ecx, edx
+    unsigned bit;
+  };
+  static const Bit bits[] = {
+      {"lzcnt", 0x80000001u, 0, 2, 5}, {"movbe", 1, 0, 2, 22},     {"f16c", 1, 0, 2, 29},
+      {"rdrnd", 1, 0, 2, 30},          {"rdseed", 7, 0, 1, 18},    {"adx", 7, 0, 1, 19},
+      {"sha", 7, 0, 1, 29},            {"vaes", 7, 0, 2, 9},       {"avxvnni", 7, 1, 0, 4},
+      {"avx512fp16", 7, 0, 3, 23},     {"avx512vp2intersect", 7, 0, 3, 8},
+  };
+  for (const Bit& b : bits) {
+    if (std::strcmp(n, b.name) != 0) continue;
+    unsigned r[4] = {0, 0, 0, 0};
+    if (!__get_cpuid_count(b.leaf, b.sub, &r[0], &r[1], &r[2], &r[3])) return false;
+    return (r[b.reg] >> b.bit) & 1u;
+  }
   __builtin_cpu_init();
 #define GRANJET_ISA(name) \
   if (std::strcmp(n, name) == 0) return __builtin_cpu_supports(name);
@@ -80,8 +104,9 @@ __attribute__((constructor(101))) void refuse_a_cpu_without_the_built_isa() {
   std::fprintf(stderr,
                "granjet: error: this binary was compiled for the CPU of the machine it was built on "
                "(CMake option GRANJET_NATIVE=ON, -march=native) and uses %s, which this CPU does not have. "
-               "Rebuild it on this machine (bash scripts/setup.sh test, or cmake --build), or configure it with "
-               "-DGRANJET_NATIVE=OFF for a build that runs on any x86-64 CPU (scalar kernels).\n",
+               "Configure and build it again on this machine (bash scripts/setup.sh test, or cmake -S . -B build "
+               "&& cmake --build build), or configure it with -DGRANJET_NATIVE=OFF for a build that runs on any "
+               "x86-64 CPU (scalar kernels).\n",
                missing);
   _exit(1);
 }

@@ -13,6 +13,6 @@ file(GLOB GRANJET_MICRO_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/perf/mic
 foreach(src ${GRANJET_MICRO_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(micro_${name} ${src})
-  target_link_libraries(micro_${name} PRIVATE granjet_openmp)
+  target_link_libraries(micro_${name} PRIVATE granjet_openmp granjet_arch granjet_cpu_check)
   target_include_directories(micro_${name} PRIVATE ${PROJECT_SOURCE_DIR})
 endforeach()

@@ -3,7 +3,7 @@
 # ASan and UBSan; the rest (e.g. effective_restitution) comes from the engine.
 add_executable(fuzz_config fuzz_config.cpp ${PROJECT_SOURCE_DIR}/engine/config.cpp
                            ${PROJECT_SOURCE_DIR}/engine/sweep.cpp)
-target_link_libraries(fuzz_config PRIVATE granjet_engine)
+target_link_libraries(fuzz_config PRIVATE granjet_engine granjet_cpu_check)
 target_compile_options(fuzz_config PRIVATE -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
                                            -fno-omit-frame-pointer -g)
 target_link_options(fuzz_config PRIVATE -fsanitize=fuzzer,address,undefined)

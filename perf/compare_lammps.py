@@ -89,9 +89,10 @@ def cpu_facts() -> dict:
         kv = {k.strip(): v.strip() for k, _, v in (ln.partition(":") for ln in first.splitlines())}
         facts["family"] = int(kv.get("cpu family", "-1"))
         facts["model"] = int(kv.get("model", "-1"))
-        facts["mhz"] = float(kv.get("cpu MHz", "nan"))
+        facts["mhz"] = float(kv["cpu MHz"]) if "cpu MHz" in kv else None  # JSON has no NaN
         flags = set(kv.get("flags", "").split())
-        facts["simd"] = "avx512f" if "avx512f" in flags else ("avx2" if "avx2" in flags else "sse")
+        facts["simd"] = ("avx512f" if "avx512f" in flags else "avx2" if "avx2" in flags else
+                         "sse2" if "sse2" in flags else "unknown")  # off x86 the flags line is "Features"
     except (OSError, ValueError):
         pass
     try:
@@ -107,7 +108,7 @@ def describe_cpu(f: dict) -> str:
     if not f:
         return "(cpu facts unavailable)"
     return (f"family {f.get('family', '?')} model {f.get('model', '?')}, widest SIMD {f.get('simd', '?')}, "
-            f"{f.get('mhz', float('nan')):.0f} MHz, L2 {f.get('l2', '?')}")
+            f"{'%.0f' % f['mhz'] if f.get('mhz') else '?'} MHz, L2 {f.get('l2', '?')}")
 
 
 def fmt_cmd(cmd: list[str], env: dict | None = None) -> str:

@@ -38,6 +38,22 @@ TEST(CpuCheck, KnowsTheRunningCpuAndNoUnknownName) {
   __builtin_cpu_init();
   EXPECT_EQ(granjet::cpu_has("avx2"), bool(__builtin_cpu_supports("avx2")));
   EXPECT_EQ(granjet::cpu_has("avx512f"), bool(__builtin_cpu_supports("avx512f")));
+  // The CPUID-bit names agree with /proc/cpuinfo's flags.
+  std::string flags;
+  {
+    FILE* f = std::fopen("/proc/cpuinfo", "r");
+    char line[8192];
+    while (f && flags.empty() && std::fgets(line, sizeof line, f))
+      if (std::strncmp(line, "flags", 5) == 0) flags = std::string(" ") + line;
+    if (f) std::fclose(f);
+  }
+  for (const char* name : {"movbe", "f16c", "adx", "sha", "vaes", "rdseed"}) {
+    const std::string linux_name = std::strcmp(name, "sha") == 0 ? "sha_ni" : name;
+    if (flags.empty()) continue;
+    EXPECT_EQ(granjet::cpu_has(name), flags.find(" " + linux_name + " ") != std::string::npos ||
+                                          flags.find(" " + linux_name + "\n") != std::string::npos)
+        << name;
+  }
   EXPECT_FALSE(granjet::cpu_has("no-such-extension"));
   // What this binary was built for runs here (else this test would not run).
   char out[256];
@@ -66,9 +82,17 @@ TEST(CpuCheck, TheBinaryRefusesACpuWithoutAnExtensionItWasBuiltFor) {
   EXPECT_NE(text.find("-DGRANJET_NATIVE=OFF"), std::string::npos) << text;
   EXPECT_FALSE(std::filesystem::exists(out));
   EXPECT_TRUE(std::filesystem::is_empty(dir));  // no temporary either
-  // Without the pretence the same command runs.
-  const std::string ok = std::string(GRANJET_BINARY) + " info > /dev/null 2>&1";
-  EXPECT_EQ(WEXITSTATUS(std::system(ok.c_str())), 0);
+  // A pretence that names no built extension exactly (a part of one, or
+  // others around it) refuses nothing.
+  const std::string part = first.substr(1);
+  for (const std::string& lacks : {std::string(), part, "no-such," + part + ",x" + first, first + "x"}) {
+    SCOPED_TRACE(lacks);
+    const std::string ok = "GRANJET_TEST_CPU_LACKS='" + lacks + "' " + GRANJET_BINARY + " info > /dev/null 2>&1";
+    EXPECT_EQ(WEXITSTATUS(std::system(ok.c_str())), 0);
+  }
+  // And one that names it among others refuses.
+  const std::string among = "GRANJET_TEST_CPU_LACKS=no-such," + first + ",x " + GRANJET_BINARY + " info > /dev/null 2>&1";
+  EXPECT_EQ(WEXITSTATUS(std::system(among.c_str())), 1);
   std::filesystem::remove_all(dir);
 }
 
