@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "engine/config.hpp"
+#include "engine/cpu_identity.hpp"
 #include "engine/derived.hpp"
 #include "engine/ensemble.hpp"
 #include "engine/errors.hpp"
@@ -60,6 +61,12 @@ std::string plot_script() {
   return {};
 }
 
+std::string cpu_text() {
+  const CpuIdentity c = read_cpu_identity();
+  return (c.model_name.empty() ? std::string("unknown") : c.model_name) + " (family " + std::to_string(c.family) +
+         ", model " + std::to_string(c.model) + ")";
+}
+
 int cmd_info(const ConfigArgs& a) {
   const Config cfg = resolve_config(a);
   const Derived d = derive(cfg);
@@ -71,6 +78,7 @@ int cmd_info(const ConfigArgs& a) {
             << "threads       " << (cfg.run.threads > 0 ? int(cfg.run.threads) : omp_get_num_procs())
             << " (of " << omp_get_num_procs() << " cores)\n"
             << "OpenMP        " << GRANJET_OPENMP_RUNTIME_NAME << "\n"
+            << "cpu           " << cpu_text() << "\n"
             << std::setprecision(6) << "preset        " << cfg.preset << "\n"
             << "config_hash   " << config_hash(cfg) << "\n"
             << "e             " << d.contact.e << "   (restitution, from k_n, eta_n)\n"

@@ -23,6 +23,7 @@
 
 #include "engine/analyser.hpp"
 #include "engine/blowup.hpp"
+#include "engine/cpu_identity.hpp"
 #include "engine/ejecta.hpp"
 #include "engine/errors.hpp"
 #include "engine/io_hdf5.hpp"
@@ -324,25 +325,10 @@ void write_performance(h5::Node g, const Accumulators& acc) {
   char host[256] = {};
   if (gethostname(host, sizeof host - 1) != 0) host[0] = 0;
   g.attr("host", std::string(host));
-  // The first processor's entry. The model name alone does not tell hosts
-  // apart: this project's VM has been "AMD EPYC" as a Zen 5 with AVX-512 and
-  // as a Zen 3 (family 25, model 1) without, ~2x apart in throughput.
-  std::string cpu;
-  long family = -1, model = -1;
-  std::ifstream info("/proc/cpuinfo");
-  for (std::string line; std::getline(info, line) && !line.empty();) {
-    const auto colon = line.find(':');
-    if (colon == std::string::npos) continue;
-    const auto first = line.find_first_not_of(" \t", colon + 1);
-    const std::string key = line.substr(0, line.find_last_not_of(" \t", colon - 1) + 1);
-    const std::string value = first == std::string::npos ? std::string() : line.substr(first);
-    if (key == "model name") cpu = value;
-    if (key == "cpu family") family = std::strtol(value.c_str(), nullptr, 10);
-    if (key == "model") model = std::strtol(value.c_str(), nullptr, 10);
-  }
-  g.attr("cpu", cpu);
-  g.attr("cpu_family", std::int64_t(family));
-  g.attr("cpu_model", std::int64_t(model));
+  const CpuIdentity cpu = read_cpu_identity();
+  g.attr("cpu", cpu.model_name);
+  g.attr("cpu_family", std::int64_t(cpu.family));
+  g.attr("cpu_model", std::int64_t(cpu.model));
 }
 
 /// The run file: written whole under a temporary name, then renamed.

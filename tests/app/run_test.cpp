@@ -13,6 +13,7 @@
 
 #include <hdf5.h>
 
+#include "engine/cpu_identity.hpp"
 #include "engine/io_hdf5.hpp"
 
 namespace fs = std::filesystem;
@@ -213,19 +214,6 @@ TEST(EndToEnd, CheckpointWithoutTheDriftFrameResumesToTheSameDynamics) {
                         "ejecta/removed/t", "ejecta/removed/x", "ejecta/removed/v", "ejecta/psi_counts"});
 }
 
-// The number after "key<tabs>: " in /proc/cpuinfo's first entry, -1 if none.
-long cpuinfo_number(const std::string& key) {
-  std::ifstream in("/proc/cpuinfo");
-  for (std::string line; std::getline(in, line) && !line.empty();) {
-    const auto colon = line.find(':');
-    if (colon == std::string::npos) continue;
-    std::string k = line.substr(0, colon);
-    k.erase(k.find_last_not_of(" \t") + 1);
-    if (k == key) return std::strtol(line.c_str() + colon + 1, nullptr, 10);
-  }
-  return -1;
-}
-
 // /performance: what a user tracking throughput reads from the file itself,
 // summed over the sessions of a resumed run.
 TEST(EndToEnd, RunFileRecordsItsWallTimeThreadsAndThroughputOverSessions) {
@@ -246,8 +234,11 @@ TEST(EndToEnd, RunFileRecordsItsWallTimeThreadsAndThroughputOverSessions) {
     EXPECT_FALSE(g.attr_string("kernel").empty());
     // The CPU as /proc/cpuinfo's first processor gives it, family and model
     // too: one model name has been two CPUs ~2x apart in throughput here.
-    EXPECT_EQ(g.attr_int("cpu_family"), cpuinfo_number("cpu family"));
-    EXPECT_EQ(g.attr_int("cpu_model"), cpuinfo_number("model"));
+    // (the parser itself: tests/engine/cpu_identity_test.cpp).
+    const auto cpu = granjet::read_cpu_identity();
+    EXPECT_EQ(g.attr_string("cpu"), cpu.model_name);
+    EXPECT_EQ(g.attr_int("cpu_family"), cpu.family);
+    EXPECT_EQ(g.attr_int("cpu_model"), cpu.model);
     EXPECT_GT(wall, 0.0);
     // Every grain and wall particle of every step (the summary's count): at
     // least the 2,000 grains over the 15,000 steps to t = 30 less what left.
