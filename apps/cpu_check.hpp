@@ -11,13 +11,15 @@
 namespace granjet {
 
 /// Writes into `out` (comma-separated, NUL-terminated, truncated to
-/// out_size) the names in `built` (comma-separated __builtin_cpu_supports
-/// names, e.g. "avx2,fma,avx512f") for which has(name) is false, and
+/// out_size) the names in `built` (comma-separated names as cpu_has knows
+/// them, e.g. "avx2,fma,avx512f") for which has(name) is false, and
 /// returns how many there are. Plain C on purpose: this runs before any
 /// other code of the program (see cpu_check.cpp).
 int missing_isa(const char* built, bool (*has)(const char* name), char* out, std::size_t out_size);
 
-/// __builtin_cpu_supports(name) for the names CMake may list; false for any other.
+/// Whether this CPU has the extension, for every name CMakeLists.txt may
+/// list (__builtin_cpu_supports, or the CPUID bit for the names it does not
+/// know); false for any other name.
 bool cpu_has(const char* name);
 
 }  // namespace granjet

@@ -80,8 +80,8 @@ def cpu_model() -> str:
 
 def cpu_facts() -> dict:
     """What tells two machines with the same model name apart (this VM has
-    been an AMD EPYC of family 25, AVX2 only, and of family 26 with AVX-512,
-    both named "AMD EPYC"; granjet is ~2.5x slower per step on the first)."""
+    been a Zen 3 of family 25, AVX2 only, and a Zen 5 with AVX-512, both
+    named "AMD EPYC"; granjet is ~2-2.5x slower per step on the first)."""
     facts: dict = {}
     try:
         with open("/proc/cpuinfo") as f:
