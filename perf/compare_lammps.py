@@ -891,6 +891,14 @@ def main() -> int:
              "load_median": median([x["load_before"][0] for x in L] + [x["w0"]["load_before"][0] for x in G])}
         s["window_rate_ratio_granjet_over_lammps"] = s["granjet_window_rate"] / s["lammps_window_rate"]
         s["time_to_solution_ratio_lammps_over_granjet"] = s["lammps_time_to_solution_s"] / s["granjet_time_to_solution_s"]
+        # The performance issue's (a) is against LAMMPS's best repeat. And the ratios of each interleaved
+        # pair (LAMMPS repeat k, then granjet repeat k): the two runs of a pair are minutes apart, so
+        # they share more of the host's phase than the two codes' medians do.
+        s["lammps_best_window_rate"] = max(x["window_rate"] for x in L)
+        s["window_rate_ratio_granjet_over_lammps_best"] = s["granjet_window_rate"] / s["lammps_best_window_rate"]
+        pairs = range(min(len(L), len(G)))
+        s["paired_window_rate_ratios"] = [G[k]["window_rate"] / L[k]["window_rate"] for k in pairs]
+        s["paired_time_to_solution_ratios"] = [l_tts[k] / g_tts[k] for k in pairs]
         if LG:
             s["liggghts_window_rate"] = median([x["window_rate"] for x in LG])
             s["window_rate_ratio_granjet_over_liggghts"] = s["granjet_window_rate"] / s["liggghts_window_rate"]
@@ -910,6 +918,13 @@ def main() -> int:
         log(f"{n:>5} | ratio    | window rate granjet/LAMMPS = {s['window_rate_ratio_granjet_over_lammps']:.2f}; "
             f"time to solution LAMMPS/granjet = {s['time_to_solution_ratio_lammps_over_granjet']:.2f}"
             + (f"; window rate granjet/LIGGGHTS = {s['window_rate_ratio_granjet_over_liggghts']:.2f}" if LG else ""))
+        log(f"{'':>5} | best     | window rate granjet/LAMMPS's best repeat ({s['lammps_best_window_rate']:.3e}) = "
+            f"{s['window_rate_ratio_granjet_over_lammps_best']:.2f}")
+        log(f"{'':>5} | paired   | per interleaved pair (LAMMPS repeat k, then granjet repeat k): window "
+            + ", ".join(f"{r:.2f}" for r in s["paired_window_rate_ratios"])
+            + f" (median {median(s['paired_window_rate_ratios']):.2f}); time to solution "
+            + ", ".join(f"{r:.2f}" for r in s["paired_time_to_solution_ratios"])
+            + f" (median {median(s['paired_time_to_solution_ratios']):.2f})")
         log(f"{'':>5} | CPU-time | window particle-steps per CPU-second (less sensitive to other load): "
             f"LAMMPS {s['lammps_window_rate_per_cpu_s']:.3e}, granjet {s['granjet_window_rate_per_cpu_s']:.3e}, "
             f"ratio {s['granjet_window_rate_per_cpu_s'] / s['lammps_window_rate_per_cpu_s']:.2f}")
