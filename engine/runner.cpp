@@ -29,6 +29,7 @@
 #include "engine/io_hdf5.hpp"
 #include "engine/rheology.hpp"
 #include "engine/sampling.hpp"
+#include "engine/thread_governor.hpp"
 
 namespace granjet {
 namespace fs = std::filesystem;
@@ -65,6 +66,7 @@ struct Accumulators {
   // run; threads and kernel of the last session.
   double wall_seconds = 0;
   std::int64_t rebuilds = 0;  // pair-list rebuilds during the steps
+  std::int64_t steps_on_one_thread = 0;  // steps the governor kept on one thread (engine/thread_governor.hpp)
   std::int64_t sessions = 0, threads = 0;
   std::string kernel;
 };
@@ -319,6 +321,7 @@ void write_performance(h5::Node g, const Accumulators& acc) {
   g.attr("particle_steps", acc.particle_steps);
   g.attr("particle_steps_per_s", acc.wall_seconds > 0 ? acc.particle_steps / acc.wall_seconds : 0.0);
   g.attr("rebuilds", acc.rebuilds);
+  g.attr("steps_on_one_thread", acc.steps_on_one_thread);
   g.attr("sessions", acc.sessions);
   g.attr("threads", acc.threads);
   g.attr("kernel", acc.kernel);
@@ -412,6 +415,7 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
     ac.attr("particle_steps", acc.particle_steps);
     ac.attr("wall_seconds", acc.wall_seconds);
     ac.attr("rebuilds", acc.rebuilds);
+    ac.attr("steps_on_one_thread", acc.steps_on_one_thread);
     ac.attr("sessions", acc.sessions);
     write_timeseries(f.group("timeseries"), acc.ts);
     {
@@ -502,6 +506,7 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   acc.particle_steps = ac.attr_double("particle_steps");
   acc.wall_seconds = ac.has_attr("wall_seconds") ? ac.attr_double("wall_seconds") : 0.0;  // older checkpoints: unknown
   acc.rebuilds = ac.has_attr("rebuilds") ? ac.attr_int("rebuilds") : 0;
+  acc.steps_on_one_thread = ac.has_attr("steps_on_one_thread") ? ac.attr_int("steps_on_one_thread") : 0;
   acc.sessions = ac.has_attr("sessions") ? ac.attr_int("sessions") : 0;
   auto ts = f.open_group("timeseries");
   acc.ts.t = ts.read_double("t");
@@ -826,15 +831,32 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
       err << line << "\n" << std::flush;
   };
 
+  // One thread or all of them, window by window (engine/thread_governor.hpp);
+  // GRANJET_FIXED_THREADS=1 keeps every step on all of them.
+  const bool govern = threads > 1 && !std::getenv("GRANJET_FIXED_THREADS");
+  ThreadGovernor governor(threads);
+  auto window_start = clock::now();
+  bool window_comparable = false;  // the first window may start mid-way (a resumed run)
   try {
     while (!sim.done()) {
       const bool first = sim.first_step_pending();
       const std::int64_t grains_before = sim.grains_in_run();
+      const bool limited = govern && sim.threads_for_work() > 1;
       sim.step();
       after_step(first, grains_before);
+      if (limited && sim.last_step_threads() == 1) ++acc.steps_on_one_thread;
+      window_comparable = window_comparable && limited;
       if (der.checkpoint_stride > 0 && sim.global_step() % der.checkpoint_stride == 0 && !sim.done()) {
         stamp();
         write_checkpoint(ckpt, sim, acc, an, "running");
+        window_comparable = false;
+      }
+      if (govern && sim.step_index() % ThreadGovernor::kWindow == 0) {
+        const auto now = clock::now();
+        const double per_step = std::chrono::duration<double>(now - window_start).count() / double(ThreadGovernor::kWindow);
+        sim.set_thread_limit(governor.next(per_step, window_comparable));
+        window_start = now;
+        window_comparable = true;
       }
       if (stop_at >= 0 && sim.step_index() == stop_at) g_signal = SIGINT;
       if (g_signal) {
@@ -891,8 +913,11 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
         << "  mean target force  " << (acc.fz_steps ? acc.sum_fz / double(acc.fz_steps) : 0.0) << " m u0^2/d\n"
         << "  mean ejecta angle  " << ej.mean << " deg (sd " << ej.std << ")\n"
         << "  wall time          " << std::setprecision(1) << wall << " s on " << threads << " thread(s), "
-        << kernel_path_name(sim.kernel()) << " kernels\n"
-        << "  throughput         " << std::scientific << std::setprecision(3)
+        << kernel_path_name(sim.kernel()) << " kernels\n";
+    if (acc.steps_on_one_thread > 0)
+      out << "                     1 thread for " << acc.steps_on_one_thread << " of the " << sim.step_index()
+          << " steps (the thread governor's trials, and while 1 was faster)\n";
+    out << "  throughput         " << std::scientific << std::setprecision(3)
         << (wall > 0 ? (acc.particle_steps - particle_steps_begin) / wall : 0.0) << " particle-steps/s\n"
         << std::defaultfloat;
   }

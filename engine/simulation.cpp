@@ -473,9 +473,11 @@ void Simulation::step() {
 // work they split. 2,500 until the fifth session; 1,000 made the impact
 // window t = 20..70 7% faster on 2 threads (perf/STEP.md). The results do
 // not depend on the thread count.
-int Simulation::step_threads() const {
+int Simulation::threads_for_work() const {
   return std::max(1, std::min(omp_get_max_threads(), int(ps_.n_active() / min_slots_per_thread_)));
 }
+
+int Simulation::step_threads() const { return std::min(threads_for_work(), thread_limit_); }
 
 // One step in one parallel region (MACHINE.md: a barrier costs ~30,000 grains
 // of work at 2 cores): contacts and bonds over pair ranges | barrier | gather

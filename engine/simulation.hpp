@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <functional>
 #include <vector>
 
@@ -112,6 +113,14 @@ class Simulation {
   /// A step runs on min(threads, active slots / n) threads (default 1,000;
   /// also the environment's GRANJET_MIN_SLOTS_PER_THREAD): 1 uses every thread.
   void set_min_slots_per_thread(std::int64_t n) { min_slots_per_thread_ = std::size_t(std::max<std::int64_t>(1, n)); }
+  /// At most this many threads per step from now on (engine/thread_governor.hpp);
+  /// the results do not depend on it.
+  void set_thread_limit(int n) { thread_limit_ = std::max(1, n); }
+  /// The threads a step would take without the limit: OpenMP's maximum, or
+  /// fewer when there are fewer than min_slots_per_thread active slots per thread.
+  int threads_for_work() const;
+  /// The threads the last step ran on.
+  int last_step_threads() const { return int(threads_in_step_); }
   /// Tests: on 2 threads, cut the contact phase's slots at fraction `contact`
   /// of the active slots and the gather + AB2 phase's at `integrate`,
   /// instead of the measured plan (negative: the plan). The run must not
@@ -263,6 +272,7 @@ class Simulation {
   std::int64_t grains_alive_ = 0, grains_total_ = 0;
   std::size_t threads_in_step_ = 1;
   std::size_t min_slots_per_thread_ = 1000;
+  int thread_limit_ = std::numeric_limits<int>::max();  // set_thread_limit
   bool first_step_ = true;
   std::int64_t pairs_epoch_ = 0;    // changes whenever pl_ may have changed its layout
   bool rigid_jet_ = false;          // run.rigid_jet with a built jet

@@ -14,6 +14,7 @@
 #include <hdf5.h>
 
 #include "engine/cpu_identity.hpp"
+#include "engine/thread_governor.hpp"
 #include "engine/io_hdf5.hpp"
 
 namespace fs = std::filesystem;
@@ -130,6 +131,8 @@ TEST(EndToEnd, OneAndTwoThreadsAndScalarAndSimdAreBitwiseIdentical) {
   // ctest runs tests side by side on 2 cores: waiting threads sleep rather
   // than spin, or an oversubscribed barrier costs milliseconds.
   setenv("OMP_WAIT_POLICY", "passive", 1);
+  // Every step of the 2-thread runs on both (no governor's probe windows on one).
+  setenv("GRANJET_FIXED_THREADS", "1", 1);
   const std::string kSmallJet = ::kSmallJet + "--set run.t_max=12 --set analysis.window_start=4 "
                                               "--set analysis.window_end=12 ";
   ASSERT_EQ(run(kSmallJet + "--threads 1 --output " + (dir / "t1.h5")).status, 0);
@@ -253,6 +256,26 @@ TEST(EndToEnd, RunFileRecordsItsWallTimeThreadsAndThroughputOverSessions) {
   // the uninterrupted one did.
   EXPECT_GT(a.attr_int("rebuilds"), 10);
   EXPECT_EQ(a.attr_int("rebuilds"), b.attr_int("rebuilds"));
+}
+
+TEST(EndToEnd, TheThreadGovernorChangesNoResultAndRecordsItsStepsOnOneThread) {
+  // A 2-thread run whose governor (engine/thread_governor.hpp) runs at least
+  // its first probe window on one thread, against one kept on both threads:
+  // the same datasets bit for bit, and the steps on one thread recorded.
+  TempDir dir;
+  setenv("GRANJET_MIN_SLOTS_PER_THREAD", "1", 1);
+  setenv("OMP_WAIT_POLICY", "passive", 1);
+  const std::string jet = ::kSmallJet + "--set run.t_max=12 --threads 2 ";
+  unsetenv("GRANJET_FIXED_THREADS");
+  ASSERT_EQ(run(jet + "--output " + (dir / "governed.h5")).status, 0);
+  setenv("GRANJET_FIXED_THREADS", "1", 1);
+  ASSERT_EQ(run(jet + "--output " + (dir / "fixed.h5")).status, 0);
+  unsetenv("GRANJET_FIXED_THREADS");
+  expect_same_datasets(dir / "governed.h5", dir / "fixed.h5", kCompared);
+  // 6,000 steps: windows of 512, the first two after the start compared, then a probe.
+  EXPECT_GE(File::open_read(dir / "governed.h5").open_group("performance").attr_int("steps_on_one_thread"),
+            granjet::ThreadGovernor::kWindow);
+  EXPECT_EQ(File::open_read(dir / "fixed.h5").open_group("performance").attr_int("steps_on_one_thread"), 0);
 }
 
 TEST(EndToEnd, BadInputExitsTwoNamingTheKeyAndWritesNothing) {
