@@ -14,8 +14,8 @@
 #include <hdf5.h>
 
 #include "engine/cpu_identity.hpp"
-#include "engine/thread_governor.hpp"
 #include "engine/io_hdf5.hpp"
+#include "engine/thread_governor.hpp"
 
 namespace fs = std::filesystem;
 using granjet::h5::File;
