@@ -10,6 +10,7 @@
 #include <omp.h>
 
 #include "engine/errors.hpp"
+#include "kernels/ab2.hpp"
 #include "kernels/morton.hpp"
 #include "kernels/pair_search.hpp"
 
@@ -33,7 +34,7 @@ std::size_t table_size_for(std::size_t n) {
 
 }  // namespace
 
-void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
+void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads, Parking* park) {
   // Keep the surviving contacts' history, keyed by ids: slots change below.
   hist_keys_.assign(table_size_for(pl.touching.size() + 1), kEmpty);
   hist_vals_.resize(3 * hist_keys_.size());
@@ -61,8 +62,13 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
     hist_vals_[3 * h + 2] = pl.dtz[p];
   }
 
-  sort_and_bin(ps, threads);
+  sort_and_bin(ps, threads, park);
   build_pairs(ps, pl, threads);
+  if (park) {
+    park->steps_apart = std::numeric_limits<std::int64_t>::max();
+    if (ps.n_parked > 0) settle_parked(ps, pl, *park);
+  }
+  build_incidences(ps, pl, threads);
 
   const std::int64_t np = std::int64_t(pl.size());
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
@@ -105,7 +111,8 @@ void Neighbours::rebuild(ParticleStore& ps, PairList& pl, int threads) {
   ++rebuilds_;
 }
 
-void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
+void Neighbours::sort_and_bin(ParticleStore& ps, int threads, const Parking* park) {
+  const std::uint8_t* candidates = park ? park->candidates : nullptr;
   const double cell = d_ + skin_;
   const std::size_t n = ps.n_active();
   double lo[3] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
@@ -158,13 +165,41 @@ void Neighbours::sort_and_bin(ParticleStore& ps, int threads) {
   sort_items();
 
   // Grain permutation (dead grains dropped) and the new slot of every item.
+  // Park candidates after the others (both in Morton order): most of them
+  // stay parked, the ps.n_parked slots before the tail (settle_parked).
   order_.clear();
-  for (auto& it : items_) {
+  candidate_items_.clear();
+  for (std::uint32_t k = 0; k < items_.size(); ++k) {
+    Item& it = items_[k];
     if (it.slot < ps.n_wall) continue;
+    if (candidates && candidates[it.slot]) {
+      candidate_items_.push_back(k);
+      continue;
+    }
     order_.push_back(it.slot - std::uint32_t(ps.n_wall));
     it.slot = std::uint32_t(ps.n_wall + order_.size() - 1);
   }
+  // Those nearer the axis than front_radius first (stable: Morton order within each).
+  const double r2_front = park ? park->front_radius * park->front_radius : 0.0;
+  auto nearer = [&](std::uint32_t k) {
+    const std::uint32_t s = items_[k].slot;
+    return ps.x[s] * ps.x[s] + ps.y[s] * ps.y[s] < r2_front;
+  };
+  std::size_t n_front = 0;
+  slot_map_.clear();  // scratch here (settle_parked's later): the others, in order
+  for (const std::uint32_t k : candidate_items_) {
+    if (nearer(k))
+      candidate_items_[n_front++] = k;
+    else
+      slot_map_.push_back(k);
+  }
+  std::copy(slot_map_.begin(), slot_map_.end(), candidate_items_.begin() + std::ptrdiff_t(n_front));
+  for (const std::uint32_t k : candidate_items_) {
+    order_.push_back(items_[k].slot - std::uint32_t(ps.n_wall));
+    items_[k].slot = std::uint32_t(ps.n_wall + order_.size() - 1);
+  }
   ps.permute_grains(order_, ps.n_rigid, threads);
+  ps.n_parked = candidate_items_.size();
 
   // Cells = runs of equal keys; the items' positions and ids packed in cell
   // order for the search (kernels/pair_search.hpp).
@@ -425,7 +460,107 @@ void Neighbours::build_pairs(const ParticleStore& ps, PairList& pl, int threads)
   pl.live.assign(np, 1);
   pl.touch.resize(np);
   pl.touching.clear();
-  build_incidences(ps, pl, threads);
+}
+
+// Which park candidates stay parked (run.rigid_jet; the candidates are the
+// ps.n_parked slots before the tail, and the pair search found every pair
+// within d + skin). Exact for the same reason as the Verlet list: every
+// slot, parked or not, still takes the rebuild criterion's test at every
+// step, so two particles farther apart than d + skin now stay apart until
+// the next rebuild. So a candidate stays parked when each of its pairs is
+// with another candidate that stays parked and their straight paths (the
+// free-flight increments per step) never come within d_min, or not within
+// `horizon` steps: then the rebuild is due before they could (steps_apart;
+// pairs in a cluster of ejecta close slowly). A pair with any other particle,
+// which may be deflected, returns the candidate, and a returned candidate
+// returns its partners in turn. The returned ones are swapped to the front of
+// the candidates' slots, and the parked ones' pairs are dropped: none of
+// them can touch before the next rebuild.
+void Neighbours::settle_parked(ParticleStore& ps, PairList& pl, Parking& park) {
+  const std::size_t na = ps.n_active(), c0 = na - ps.n_parked, np = pl.size();
+  keep_parked_.assign(ps.n_parked, 1);
+  auto kept = [&](std::uint32_t s) { return s >= c0 && keep_parked_[s - c0]; };
+  auto drop = [&](std::uint32_t s) {
+    if (s >= c0) keep_parked_[s - c0] = 0;
+  };
+  auto step_of = [&](const StaggeredArray& v, std::uint32_t s) { return kernels::ab2_drift_delta(v[s], park.dt); };
+  // Steps before |r + n w| reaches d_min along the two paths (0: now or
+  // never apart by d_min; max: never within it).
+  auto steps_to_contact = [&](std::uint32_t a, std::uint32_t b) -> double {
+    const double r[3] = {ps.x[a] - ps.x[b], ps.y[a] - ps.y[b], ps.z[a] - ps.z[b]};
+    const double w[3] = {step_of(ps.vx, a) - step_of(ps.vx, b), step_of(ps.vy, a) - step_of(ps.vy, b),
+                         step_of(ps.vz, a) - step_of(ps.vz, b)};
+    const double rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2], rw = r[0] * w[0] + r[1] * w[1] + r[2] * w[2];
+    const double ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2], d2 = park.d_min * park.d_min;
+    if (!(rr > d2)) return 0.0;
+    if (!(rw < 0.0 && ww > 0.0) || rr - rw * rw / ww > d2) return std::numeric_limits<double>::infinity();
+    const double disc = rw * rw - ww * (rr - d2);
+    return disc >= 0.0 ? (-rw - std::sqrt(disc)) / ww : 0.0;
+  };
+  // Pairs anchor at their larger slot: every pair with a candidate is in the
+  // list's tail, from the first pair anchored at c0.
+  std::size_t tail = np;
+  while (tail > 0 && pair_anchor(pl.i[tail - 1], pl.j[tail - 1]) >= c0) --tail;
+  for (std::size_t p = tail; p < np; ++p) {
+    const std::uint32_t i = pl.i[p], j = pl.j[p];
+    if (i < c0 || j < c0 || steps_to_contact(i, j) < park.horizon) drop(i), drop(j);
+  }
+  for (bool changed = true; changed;) {  // the closure: a few passes over the tail
+    changed = false;
+    for (std::size_t p = tail; p < np; ++p) {
+      const std::uint32_t i = pl.i[p], j = pl.j[p];
+      if (kept(i) != kept(j) && (kept(i) || kept(j))) drop(i), drop(j), changed = true;
+    }
+  }
+  double soonest = std::numeric_limits<double>::infinity();
+  for (std::size_t p = tail; p < np; ++p)
+    if (kept(pl.i[p]) && kept(pl.j[p])) soonest = std::min(soonest, steps_to_contact(pl.i[p], pl.j[p]));
+  if (soonest < 9e18) park.steps_apart = std::max<std::int64_t>(1, std::int64_t(soonest) - 1);
+
+  // The returned ones to the front: each one past the front swaps with a
+  // parked one inside it, both in ascending order (deterministic).
+  std::size_t returned = 0;
+  for (std::uint8_t k : keep_parked_) returned += k == 0;
+  const std::size_t front = c0 + returned;
+  slot_map_.resize(na);
+  for (std::size_t s = c0; s < na; ++s) slot_map_[s] = std::uint32_t(s);
+  std::size_t lo = c0;
+  for (std::size_t s = front; s < na; ++s) {
+    if (keep_parked_[s - c0]) continue;
+    while (keep_parked_[lo - c0] == 0) ++lo;  // a parked slot in the front (there are as many as returned ones behind it)
+    ps.for_each_double_field([&](StaggeredArray& a) { std::swap(a[lo], a[s]); });
+    std::swap(ps.id[lo], ps.id[s]);
+    std::swap(ps.alive[lo], ps.alive[s]);
+    slot_map_[lo] = std::uint32_t(s), slot_map_[s] = std::uint32_t(lo);
+    std::swap(keep_parked_[lo - c0], keep_parked_[s - c0]);
+    ++lo;
+  }
+  // The tail's pairs: those of parked grains dropped, the others' slots
+  // mapped and put back in anchor order (stable: the search order within an anchor).
+  auto map = [&](std::uint32_t s) { return s >= c0 ? slot_map_[s] : s; };
+  // (std::sort of (anchor, index) keys: std::stable_sort allocates a buffer.)
+  tail_keys_.clear();
+  for (std::size_t p = tail; p < np; ++p) {
+    const std::uint32_t i = map(pl.i[p]), j = map(pl.j[p]);
+    if (i >= front && j >= front) continue;  // both parked
+    pl.i[p] = i, pl.j[p] = j;
+    tail_keys_.push_back(std::uint64_t(pair_anchor(i, j)) << 32 | std::uint32_t(p));
+  }
+  std::sort(tail_keys_.begin(), tail_keys_.end());
+  anchor_count_.resize(2 * tail_keys_.size());  // scratch: the kept pairs' slots, in their new order
+  for (std::size_t k = 0; k < tail_keys_.size(); ++k) {
+    const std::uint32_t p = std::uint32_t(tail_keys_[k]);
+    anchor_count_[2 * k] = pl.i[p], anchor_count_[2 * k + 1] = pl.j[p];
+  }
+  for (std::size_t k = 0; k < tail_keys_.size(); ++k)
+    pl.i[tail + k] = anchor_count_[2 * k], pl.j[tail + k] = anchor_count_[2 * k + 1];
+  const std::size_t kept_pairs = tail + tail_keys_.size();
+  pl.i.resize(kept_pairs), pl.j.resize(kept_pairs);
+  for (auto* v : {&pl.dtx, &pl.dty, &pl.dtz}) v->resize(kept_pairs);
+  pl.force.resize(kept_pairs);
+  pl.live.assign(kept_pairs, 1);
+  pl.touch.resize(kept_pairs);
+  ps.n_parked = na - front;
 }
 
 void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl, int threads) {

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <algorithm>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "engine/particles.hpp"
@@ -54,7 +55,25 @@ class Neighbours {
   /// (ps.n_rigid slots) keeps its place and takes no part in the grid.
   /// `threads` > 1 splits the pair search and the per-pair and per-slot
   /// loops over that many OpenMP threads; the result does not depend on it.
-  void rebuild(ParticleStore& ps, PairList& pl, int threads = 1);
+  void rebuild(ParticleStore& ps, PairList& pl, int threads = 1) { rebuild(ps, pl, threads, nullptr); }
+
+  /// run.rigid_jet's far grains in ballistic flight (Simulation::park_candidates).
+  struct Parking {
+    const std::uint8_t* candidates = nullptr;  // per active slot (null: none)
+    double dt = 0;                             // the increments of their straight paths are ab2_drift_delta(v, dt)
+    double d_min = 1;                          // d plus the margin for their round-off
+    double horizon = 256;                      // steps (see settle_parked)
+    /// Candidates nearer the axis than this are listed first: the pair search
+    /// returns most of those within reach of the grains inside the park
+    /// radius, and returned grains already in front need no swap.
+    double front_radius = 0;
+    /// Out: the fewest steps before two parked grains could come within d_min (max: never).
+    std::int64_t steps_apart = std::numeric_limits<std::int64_t>::max();
+  };
+  /// With `park`, the candidates are searched like every grain, then those
+  /// that settle_parked keeps are the ps.n_parked slots before the rigid
+  /// tail, with no pair in pl.
+  void rebuild(ParticleStore& ps, PairList& pl, int threads, Parking* park);
 
   /// The incidence lists of pl over the slots of ps (also after a restore).
   void build_incidences(const ParticleStore& ps, PairList& pl, int threads = 1);
@@ -64,12 +83,16 @@ class Neighbours {
   double skin() const { return skin_; }
 
  private:
-  void sort_and_bin(ParticleStore& ps, int threads);
+  void sort_and_bin(ParticleStore& ps, int threads, const Parking* park);
+  void settle_parked(ParticleStore& ps, PairList& pl, Parking& park);
   void sort_items();
   void build_pairs(const ParticleStore& ps, PairList& pl, int threads);
   std::uint32_t find_cell(std::uint64_t key) const;
 
   std::vector<std::uint32_t> anchor_count_;  // build_pairs: the counting sort by anchor slot
+  std::vector<std::uint8_t> keep_parked_;     // settle_parked: per candidate slot
+  std::vector<std::uint32_t> slot_map_, candidate_items_;
+  std::vector<std::uint64_t> tail_keys_;
   double d_, skin_;
   std::int64_t rebuilds_ = 0, n_cells_ = 0;
   double origin_[3] = {0, 0, 0};

@@ -1,8 +1,9 @@
 // Structure-of-arrays particle store with stable ids (DESIGN.md). Slots
 // [0, n_wall) hold the target's wall particles, which never move in memory;
 // slots [n_wall, n_active()) hold grains, reordered in Morton order at
-// rebuilds; the last n_rigid slots hold the rigid upstream jet (run.rigid_jet),
-// in release order (ascending z), every field valid.
+// rebuilds, then the n_parked far grains in ballistic flight (run.rigid_jet,
+// Neighbours::settle_parked); the last n_rigid slots hold the rigid upstream
+// jet (run.rigid_jet), in release order (ascending z), every field valid.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -50,10 +51,17 @@ struct ParticleStore {
   /// at (0, 0, -u0), w = 0, force-free; only z changes, by the same AB2
   /// increment as any grain in free flight (bitwise).
   std::size_t n_rigid = 0;
+  /// The n_parked slots before the rigid tail: far grains in ballistic flight
+  /// (run.rigid_jet): no partner can reach them before the next rebuild, so
+  /// they are out of the grid and the pair list and take the free-flight AB2
+  /// update alone. Every field valid; 0 when the rebuild has not parked any.
+  std::size_t n_parked = 0;
 
   std::size_t size() const { return id.size(); }
   std::size_t n_grain_slots() const { return size() - n_wall; }
   std::size_t n_active() const { return size() - n_rigid; }
+  /// The slots with contacts to compute: walls and grains, not parked, not rigid.
+  std::size_t n_simulated() const { return n_active() - n_parked; }
   void resize(std::size_t n);
 
   template <class F> void for_each_double_field(F&& f) {

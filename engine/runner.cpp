@@ -381,6 +381,8 @@ void write_checkpoint(const std::string& path, Simulation& sim, const Accumulato
     const auto& ps = sim.particles();
     st.attr("n_wall", std::int64_t(ps.n_wall));
     st.attr("n_rigid", std::int64_t(ps.n_rigid));  // run.rigid_jet: the rigid tail of the slots
+    st.attr("n_parked", std::int64_t(ps.n_parked));  // and the parked slots before it
+    st.attr("park_deadline", sim.park_deadline());
     // The rebuild criterion's frame (Simulation::ReferenceDrift), so that a
     // resumed run rebuilds at the same steps as one that was not stopped.
     const auto& drift = sim.reference_drift();
@@ -457,6 +459,7 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   const auto ids = pg.read_int("id");
   ps.n_wall = std::size_t(st.attr_int("n_wall"));
   ps.n_rigid = std::size_t(st.attr_int("n_rigid"));
+  ps.n_parked = st.has_attr("n_parked") ? std::size_t(st.attr_int("n_parked")) : 0;  // none before they existed
   ps.resize(ids.size());
   for (std::size_t s = 0; s < ids.size(); ++s) ps.id[s] = std::uint32_t(ids[s]);
   const auto alive = pg.read_int("alive");
@@ -495,6 +498,7 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   }
   sim.restore_reference_drift(drift);
   sim.restore_counters(st.attr_int("step"), st.attr_int("first_step") != 0, st.attr_int("grains_alive"));
+  if (st.has_attr("park_deadline")) sim.restore_park_deadline(st.attr_int("park_deadline"));
 
   auto ac = st.open_group("accumulators");
   acc.impulse_z = ac.attr_double("impulse_z");

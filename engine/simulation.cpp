@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <exception>
 #include <limits>
 #include <numeric>
@@ -142,6 +143,11 @@ Simulation::Simulation(const Config& cfg, const Derived& derived, const InitialG
     ps_.permute_grains(order);
     ps_.n_rigid = rigid.size();
   }
+  // The same switch parks far outgoing grains in ballistic flight (park_candidates):
+  // beyond the target (or the jet) by two cells of the grid, so that no wall
+  // particle or rigid grain is ever within reach of a parked one.
+  parking_ = cfg.run.rigid_jet;
+  park_radius_ = std::max(derived.R_tar, derived.R_jet) + 2.0 * (kDiameter + cfg.neighbour.skin);
 
   // Bonds in SoA, and each wall's bonds ordered by partner (the order in
   // which a serial loop over the sorted bond list adds them).
@@ -190,6 +196,8 @@ void Simulation::rebuild_incidences() {
 
 void Simulation::release_all_rigid() {
   ps_.n_rigid = 0;
+  ps_.n_parked = 0;  // the parked slots are simulated ones again (before the tail's, which join them)
+  park_deadline_ = std::numeric_limits<std::int64_t>::max();
   rebuild_pending_ = rebuild_known_ = true;
 }
 
@@ -277,6 +285,41 @@ void Simulation::set_rigid_slack(int threads) {
   }
 }
 
+// Far grains in ballistic flight (run.rigid_jet). A grain beyond
+// park_radius_ that moves outward (so its straight path stays beyond it) and
+// is in the state that free flight leaves (v_prev = v, a_prev = alpha_prev =
+// +0, no -0 in v or w: then AB2 without a force moves it by the free-flight
+// increment alone and keeps every other bit, kernels::ab2_free_slot) is a
+// candidate; the rebuild's pair search then parks the candidates it finds no
+// reason to return (Neighbours::settle_parked): out of the pair list, they
+// take that increment and the end-of-step checks only. The state, not the
+// force history, decides, so a resumed run parks what an uninterrupted one does.
+bool Simulation::free_flight_state(std::size_t s) const {
+  auto same = [](double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; };
+  auto not_minus_zero = [](double a) { return !(a == 0.0 && std::signbit(a)); };
+  return same(ps_.vx_prev[s], ps_.vx[s]) && same(ps_.vy_prev[s], ps_.vy[s]) && same(ps_.vz_prev[s], ps_.vz[s]) &&
+         same(ps_.ax_prev[s], 0.0) && same(ps_.ay_prev[s], 0.0) && same(ps_.az_prev[s], 0.0) &&
+         same(ps_.alx_prev[s], 0.0) && same(ps_.aly_prev[s], 0.0) && same(ps_.alz_prev[s], 0.0) &&
+         not_minus_zero(ps_.vx[s]) && not_minus_zero(ps_.vy[s]) && not_minus_zero(ps_.vz[s]) &&
+         not_minus_zero(ps_.wx[s]) && not_minus_zero(ps_.wy[s]) && not_minus_zero(ps_.wz[s]);
+}
+
+const std::uint8_t* Simulation::park_candidates() {
+  const std::size_t na = ps_.n_active();
+  const double r2_park = park_radius_ * park_radius_;
+  park_.assign(na, 0);
+  bool any = false;
+  if (first_step_) return nullptr;  // before the first step only v and w exist
+  for (std::size_t s = ps_.n_wall; s < na; ++s) {
+    if (!ps_.alive[s]) continue;
+    const double x = ps_.x[s], y = ps_.y[s];
+    const bool candidate = x * x + y * y > r2_park && x * ps_.vx[s] + y * ps_.vy[s] > 0.0 && free_flight_state(s);
+    park_[s] = candidate;
+    any = any || candidate;
+  }
+  return any ? park_.data() : nullptr;
+}
+
 // u: the centre of the box of the active slots' velocities, a cheap stand-in
 // for the centre of their smallest enclosing ball (0.77 against 0.70 u0 in
 // the t = 100 state, where the fastest slot moves at 1.04 u0 in the lab).
@@ -308,7 +351,14 @@ void Simulation::rebuild() {
   // As many threads as a step takes (the release adds active slots).
   if (rigid_jet_ && ps_.n_rigid > 0) release_rigid(step_threads());
   const int T = step_threads();
-  nb_.rebuild(ps_, pl_, T);
+  Neighbours::Parking park;
+  park.candidates = parking_ ? park_candidates() : nullptr;
+  park.dt = derived_.contact.dt;
+  park.d_min = kDiameter + kRigidMargin;
+  park.front_radius = park_radius_ + kDiameter + nb_.skin();
+  nb_.rebuild(ps_, pl_, T, &park);
+  park_deadline_ = park.steps_apart < std::numeric_limits<std::int64_t>::max() ? step_ + park.steps_apart
+                                                                                 : std::numeric_limits<std::int64_t>::max();
   set_reference_drift(T);
   set_rigid_slack(T);
   refresh_xyz4(T);
@@ -333,7 +383,8 @@ void Simulation::rebuild() {
 // fixed model left one thread waiting ~15 us per step at the barrier.
 void Simulation::plan_splits(int T) {
   constexpr double kSlot = 5, kWallA = 6, kInc = 3, kWallC = 6, kPair = 2.2, kTouch = 25;
-  const std::size_t na = ps_.n_active(), np = pl_.size(), nw = std::min(ps_.n_wall, na);
+  // The simulated slots (the parked ones are split evenly: run_step).
+  const std::size_t na = ps_.n_simulated(), np = pl_.size(), nw = std::min(ps_.n_wall, na);
   const std::size_t nT = std::size_t(T);
   if (T == 1) {  // one range: nothing to balance, no pass over the pairs (~2% of a 1-thread rebuild)
     split_anchor_.assign({0, na}), split_slots_.assign({0, na}), split_pairs_.assign({0, np});
@@ -425,7 +476,7 @@ bool Simulation::rebuild_due_serial() const {
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();
   const bool rigid = ps_.n_rigid > 0;
   const double dz_rigid = rigid ? ps_.z[na] - ps_.z_ref[na] : 0.0;
-  if (rigid_front_near_floor()) return true;
+  if (rigid_front_near_floor() || step_ >= park_deadline_) return true;
   const auto c = drift_offset(step_);
   for (std::size_t s = 0; s < na; ++s) {
     if (!ps_.alive[s]) continue;
@@ -462,7 +513,7 @@ void Simulation::step() {
   bool due = false;
   for (const auto& sc : scratch_) leaving += sc.leaving, due = due || sc.moved;
   if (leaving > 0) remove_grains();
-  rebuild_pending_ = due || rigid_front_near_floor();
+  rebuild_pending_ = due || rigid_front_near_floor() || step_ + 1 >= park_deadline_;
   rebuild_known_ = true;
   first_step_ = false;
   ++step_;
@@ -511,7 +562,7 @@ void Simulation::run_step() {
       ps_.n_rigid > 0 ? (ps_.z[na0] + kernels::ab2_drift_delta(-1.0, derived_.contact.dt)) - ps_.z_ref[na0] : 0.0;
   bool observed = false;
   // Planned at a rebuild; again whenever the lists changed under it (a restore, a test's mutation).
-  if (split_threads_ != T || split_slots_.back() != ps_.n_active() || split_pairs_.back() != pl_.size()) plan_splits(T);
+  if (split_threads_ != T || split_slots_.back() != ps_.n_simulated() || split_pairs_.back() != pl_.size()) plan_splits(T);
   if (!xyz4_valid_) refresh_xyz4();
   if (!force_history_valid_ || force_history_.size() != ps_.n_active()) {
     force_history_.assign(ps_.n_active(), kernels::kForceUnknown);
@@ -522,11 +573,16 @@ void Simulation::run_step() {
     if (t == 0) threads_in_step_ = nt;
     ThreadScratch& sc = scratch_[t];
     const std::size_t np = pl_.size(), nbond = bond_i_.size(), na = ps_.n_active(), nr = ps_.n_rigid;
+    const std::size_t ns = ps_.n_simulated();
     // The splits assume T threads; with fewer, the plain even split.
     const bool planned_split = nt == std::size_t(T);
-    const std::size_t sb = planned_split ? split_slots_[t] : na * t / nt;
-    const std::size_t se = planned_split ? split_slots_[t + 1] : na * (t + 1) / nt;
-    const std::size_t nw = std::min(ps_.n_wall, na);
+    const std::size_t sb = planned_split ? split_slots_[t] : ns * t / nt;
+    const std::size_t se = planned_split ? split_slots_[t + 1] : ns * (t + 1) / nt;
+    // The parked slots go to the last thread, whose range they continue (a
+    // cut inside them cost both cores their shared lines; the plan's measured
+    // rates move slots away from that thread to make up for them).
+    const std::size_t pb = t + 1 == nt ? ns : na, pe = na;
+    const std::size_t nw = std::min(ps_.n_wall, ns);
     const bool clock = timing || (planned_split && nt > 1);  // plan_splits' feedback
     const double a0 = clock ? omp_get_wtime() : 0.0;
     if (planned_split) {
@@ -560,7 +616,7 @@ void Simulation::run_step() {
         }
       }
       if (nt > 1) step_barrier_.wait(unsigned(nt));
-      if (!failure) integrate<B>(sc, sb, se, dz_rigid, store_forces(sb));
+      if (!failure) integrate<B>(sc, sb, se, dz_rigid, store_forces(sb)), integrate_parked<B>(sc, pb, pe, dz_rigid);
     } else {
       // Gather and AB2 chunk by chunk, the forces in a buffer that stays in
       // L1 (no one reads them after AB2 at a step without an observer).
@@ -573,6 +629,7 @@ void Simulation::run_step() {
         gather<B>(cb, ce, nt, f);
         integrate<B>(sc, cb, ce, dz_rigid, f);
       }
+      integrate_parked<B>(sc, pb, pe, dz_rigid);
       if (clock && !first_step_) sc.meas_c += a1 - a0, sc.meas_a += omp_get_wtime() - a2, ++sc.meas_n;
     }
     if (timing) {
@@ -920,7 +977,25 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
     else
       kernels::ab2_slots<B>(fields, inv_m, inv_i, dt, true, nw, n);
   }
+  end_of_step_checks<B>(sc, begin, end, dz_rigid);
+}
 
+// The parked slots [begin, end) (park_candidates): force-free by construction,
+// so AB2 is the free-flight increment alone; then the same checks.
+template <class B>
+void Simulation::integrate_parked(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid) {
+  if (begin >= end) return;
+  kernels::Ab2Slots fields{};
+  fields.x = ps_.x.data(), fields.y = ps_.y.data(), fields.z = ps_.z.data();
+  fields.vx = ps_.vx.data(), fields.vy = ps_.vy.data(), fields.vz = ps_.vz.data();
+  kernels::ab2_free_slots<B>(fields, derived_.contact.dt, begin, end);
+  end_of_step_checks<B>(sc, begin, end, dz_rigid);
+}
+
+// The checks the end of the step needs, on the new positions of [begin, end):
+// grains leaving the domain (SPEC §7) and whether a rebuild is due.
+template <class B>
+void Simulation::end_of_step_checks(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid) {
   const double r2_out = derived_.R_out * derived_.R_out, z_min = derived_.z_min;
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();
   const auto c = drift_offset(step_ + 1);  // the positions AB2 just wrote are those of step_ + 1

@@ -88,10 +88,15 @@ class Simulation {
 
   /// Grains held in the rigid upstream jet (run.rigid_jet), in ps's last slots.
   std::int64_t rigid_grains() const { return std::int64_t(ps_.n_rigid); }
-  /// Slots the step integrates: wall particles and active grains.
+  /// Slots the step integrates: wall particles and active grains (parked ones included).
   std::int64_t active_particles() const { return std::int64_t(ps_.n_active()); }
+  /// Far grains parked in ballistic flight (run.rigid_jet; park_candidates).
+  std::int64_t parked_grains() const { return std::int64_t(ps_.n_parked); }
+  /// The radius beyond which outgoing grains may be parked.
+  double park_radius() const { return park_radius_; }
   /// Releases every rigid grain into the simulation at the next step (as if
-  /// run.rigid_jet were false from here on; the dynamics do not change).
+  /// run.rigid_jet were false from here on; the dynamics do not change),
+  /// and returns every parked one.
   void release_all_rigid();
   /// Wall seconds per thread in each phase of the steps since timing was
   /// switched on (GRANJET_PHASE_TIMES=1 in the environment, or here), and the
@@ -173,6 +178,13 @@ class Simulation {
     rebuild_known_ = false;
   }
   bool first_step_pending() const { return first_step_; }
+  /// The step by which a rebuild is due for two parked grains closing in
+  /// (Neighbours::settle_parked); a checkpoint keeps it.
+  std::int64_t park_deadline() const { return park_deadline_; }
+  void restore_park_deadline(std::int64_t step) {
+    park_deadline_ = step;
+    rebuild_known_ = false;
+  }
   /// Recomputes the incidence lists of the current pair list (after a restore).
   void rebuild_incidences();
 
@@ -195,6 +207,8 @@ class Simulation {
   void collect_touching(std::size_t nt);
   void release_rigid(int threads);
   void set_rigid_slack(int threads);
+  const std::uint8_t* park_candidates();
+  bool free_flight_state(std::size_t s) const;
   bool lattice_state(std::size_t s) const;
   double rigid_radius2();
   double rigid_reach() const;
@@ -213,6 +227,8 @@ class Simulation {
   template <class B> void gather(std::size_t begin, std::size_t end, std::size_t nt, const SlotForces& f);
   template <class B>
   void integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid, const SlotForces& f);
+  template <class B> void integrate_parked(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid);
+  template <class B> void end_of_step_checks(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid);
   void first_step_history(std::size_t begin, std::size_t end, const SlotForces& f);
   template <class B> void wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const;
   void remove_grains();
@@ -276,6 +292,11 @@ class Simulation {
   bool first_step_ = true;
   std::int64_t pairs_epoch_ = 0;    // changes whenever pl_ may have changed its layout
   bool rigid_jet_ = false;          // run.rigid_jet with a built jet
+  // run.rigid_jet's parking: the candidates' flags handed to the rebuild.
+  bool parking_ = false;
+  double park_radius_ = 0;
+  std::vector<std::uint8_t> park_;
+  std::int64_t park_deadline_ = std::numeric_limits<std::int64_t>::max();  // step_index()
   bool rebuild_pending_ = false;    // decided at the end of the previous step
   bool rebuild_known_ = false;      // false: decide from the state (after a restore or mutation)
   bool wall_fz_valid_ = false;      // the scratch lists hold this step's grain-wall forces

@@ -79,11 +79,13 @@ TEST(RigidJet, DynamicsAreBitwiseThoseOfSimulatingEveryGrain) {
   ASSERT_EQ(rigid.grains_in_run(), full.grains_in_run());
   EXPECT_GT(rigid.rigid_grains(), 1900) << "the whole jet starts rigid (z_start = 1.5 d is out of reach)";
   EXPECT_EQ(full.rigid_grains(), 0);
-  std::int64_t min_active = rigid.active_particles(), max_rigid_seen = rigid.rigid_grains();
+  std::int64_t min_active = rigid.active_particles(), max_rigid_seen = rigid.rigid_grains(), max_parked = 0;
   bool released = false;
   while (!full.done()) {
     full.step();
     rigid.step();
+    max_parked = std::max(max_parked, rigid.parked_grains());
+    ASSERT_EQ(full.parked_grains(), 0) << "parking goes with run.rigid_jet";
     ASSERT_EQ(rigid.grains_in_run(), full.grains_in_run()) << "t = " << full.time();
     ASSERT_EQ(rigid.contacts(), full.contacts()) << "t = " << full.time();
     if (!released && rigid.rigid_grains() < max_rigid_seen) {
@@ -98,8 +100,75 @@ TEST(RigidJet, DynamicsAreBitwiseThoseOfSimulatingEveryGrain) {
   expect_same_grains(full, rigid, "at the end");
   EXPECT_EQ(removals(full), removals(rigid));
   EXPECT_GT(full.removals().size(), 0u);
-  // The point of it: most grains were never stepped.
+  // The point of it: most grains were never stepped, and far ejecta were parked.
   EXPECT_LT(min_active, full.active_particles() / 4);
+  EXPECT_GT(max_parked, 100) << "outgoing ejecta beyond " << rigid.park_radius();
+}
+
+// Far grains on paths that meet (Simulation::choose_parked): each pair must
+// be back in the simulation before it touches, whoever parked it, a pair
+// flying side by side stays parked, and a grain that had a force at the last
+// steps is not parked. The run is bitwise the one that parks
+// nothing (a missed contact changes it: the pairs below collide head-on).
+TEST(RigidJet, ParkedGrainsReturnBeforeAnyContactAndTheRunDoesNotChange) {
+  scenes::ThreadCount one(1);
+  InitialGrains g;
+  auto add = [&](std::array<double, 3> x, std::array<double, 3> v) {
+    g.id.push_back(std::uint32_t(g.id.size()));
+    g.x.push_back(x), g.v.push_back(v), g.w.push_back({0.0, 0.0, 0.0});
+  };
+  add({18.0, -1.6, 3.0}, {0.5, 0.12, 0.0});  // 0, 1: both parked, converging: the ray test returns them
+  add({18.0, 1.6, 3.0}, {0.5, -0.12, 0.0});
+  add({20.0, 6.0, 1.0}, {0.4, 0.1, 0.05});   // 2, 3: side by side 1.1 apart: parked together to the end
+  add({20.0, 7.1, 1.0}, {0.4, 0.1, 0.05});
+  const double ux = 16.0 / std::sqrt(320.0), uy = -8.0 / std::sqrt(320.0);
+  add({16.0, -8.0, 2.0}, {0.1 * ux, 0.1 * uy, 0.0});  // 4: slow, parked; 5 starts inside the park radius and
+  add({16.0 - 6.0 * ux, -8.0 - 6.0 * uy, 2.0}, {0.6 * ux, 0.6 * uy, 0.0});  // catches it up on the same line
+  add({0.0, 18.0, 3.0}, {0.0, 0.05, 0.0});   // 6: parked, hit by 7, which moves inward and is never parked
+  add({0.0, 25.0, 3.0}, {0.0, -0.4, 0.0});
+  auto config = [](bool park) {
+    return scenes::config_with_target(22, {"run.steps=14000", std::string("run.rigid_jet=") + (park ? "true" : "false")});
+  };
+  const Config cp = config(true), cf = config(false);
+  Simulation parked(cp, scenes::derived_for_initial(cp), &g), full(cf, scenes::derived_for_initial(cf), &g);
+  ASSERT_LT(parked.park_radius(), 16.0);
+  ASSERT_GT(parked.park_radius(), std::hypot(g.x[5][0], g.x[5][1])) << "grain 5 starts inside";
+  std::int64_t max_parked = 0, onsets = 0, last_contacts = 0;
+  std::vector<std::uint8_t> was_parked(g.id.size(), 0);
+  auto parked_ids = [&]() {
+    std::vector<std::uint32_t> ids;
+    const auto& ps = parked.particles();
+    for (std::size_t s = ps.n_simulated(); s < ps.n_active(); ++s) ids.push_back(ps.id[s]);
+    return ids;
+  };
+  while (!full.done()) {
+    full.step();
+    parked.step();
+    ASSERT_EQ(parked.contacts(), full.contacts()) << "t = " << full.time();
+    max_parked = std::max(max_parked, parked.parked_grains());
+    onsets += full.contacts() > last_contacts;
+    // A rebuild just after a contact ends: grains forced a step ago must not be
+    // parked (their AB2 history is not yet that of free flight).
+    if (full.contacts() < last_contacts) parked.release_all_rigid();
+    last_contacts = full.contacts();
+    for (const std::uint32_t id : parked_ids()) was_parked[id] = 1;
+    if (full.step_index() % 1000 == 0) expect_same_grains(full, parked, "t = " + std::to_string(full.time()));
+  }
+  expect_same_grains(full, parked, "at the end");
+  EXPECT_GE(onsets, 3) << "three collisions";
+  EXPECT_GE(max_parked, 7);
+  for (std::uint32_t id = 0; id < 7; ++id) EXPECT_TRUE(was_parked[id]) << "grain " << id << " was never parked";
+  EXPECT_FALSE(was_parked[7]) << "an inward grain is never parked";
+  const auto ids = parked_ids();
+  EXPECT_NE(std::find(ids.begin(), ids.end(), 2u), ids.end()) << "2 and 3 fly side by side, parked";
+  EXPECT_NE(std::find(ids.begin(), ids.end(), 3u), ids.end());
+  // Each collision changed the velocities (so the runs' equality says something).
+  const auto& ps = full.particles();
+  for (std::size_t s = ps.n_wall; s < ps.size(); ++s) {
+    if (ps.id[s] == 1) EXPECT_GT(ps.vy[s], -0.11) << "grain 1 bounced off grain 0";
+    if (ps.id[s] == 4) EXPECT_GT(std::hypot(ps.vx[s], ps.vy[s]), 0.2) << "grain 5 hit grain 4";
+    if (ps.id[s] == 6) EXPECT_LT(ps.vy[s], 0.0) << "grain 7 hit grain 6";
+  }
 }
 
 TEST(RigidJet, ReleasedRunMatchesAFullRunFromTheSameState) {
@@ -224,31 +293,42 @@ TEST(RigidJet, ProfilesEjectaAndSnapshotsAgreeWithSimulatingEveryGrain) {
 namespace granjet {
 
 TEST(RigidJet, InterruptedRunResumesToTheSameDatasets) {
-  // The rigid tail and the slacks are in the checkpoint: a run interrupted
-  // while the jet is still rigid resumes bitwise.
+  // The rigid tail, the slacks, the parked grains and the force histories
+  // that choose the next ones are in the checkpoint: a run interrupted while
+  // the jet is still rigid, or once far ejecta are parked, resumes bitwise.
   char tmpl[] = "/tmp/granjet_rigid_XXXXXX";
   const fs::path dir = mkdtemp(tmpl);
   const std::string jet =
       "run --preset rheology --set jet.grains=2000 --set jet.diameter=8 --set target.diameter=12 "
       "--set run.t_max=60 --set output.snapshot_every=10 --set run.rigid_jet=true --threads 1 --quiet ";
-  const auto ref = (dir / "ref.h5").string(), out = (dir / "res.h5").string();
+  const auto ref = (dir / "ref.h5").string();
   ASSERT_EQ(run_granjet(jet + "--set output.checkpoint_every=0 --output " + ref), 0);
-  const std::string args = jet + "--set output.checkpoint_every=2 --output " + out;
-  // Stopped as by SIGINT after step 3,500 (t = 7, the jet still mostly rigid):
-  // deterministic, however fast the machine (the signal itself: tests/reliability).
-  const int st = std::system(("GRANJET_INTERRUPT_AT_STEP=3500 " + std::string(GRANJET_BINARY) + " " + args +
-                              " >/dev/null 2>&1").c_str());
-  ASSERT_EQ(WEXITSTATUS(st), 130);
-  ASSERT_TRUE(fs::exists(out + ".ckpt"));
-  ASSERT_EQ(run_granjet(args), 0);
-  auto fa = h5::File::open_read(ref), fb = h5::File::open_read(out);
-  for (const char* n : {"final/x", "final/v", "final/w", "timeseries/kinetic_energy", "timeseries/contacts",
-                        "ejecta/removed/v", "analysis/raw/M/sum_fr"}) {
-    const auto a = fa.read_double(n), b = fb.read_double(n);
-    ASSERT_EQ(a.size(), b.size()) << n;
-    std::size_t diff = 0;
-    for (std::size_t k = 0; k < a.size(); ++k) diff += !same_bits(a[k], b[k]);
-    EXPECT_EQ(diff, 0u) << n;
+  // Stopped as by SIGINT after step 3,500 (t = 7, a quarter of the jet still rigid)
+  // and after step 12,003 (t = 24, hundreds of grains parked, the step not a
+  // multiple of the checkpoints' or the samples'): deterministic, however
+  // fast the machine (the signal itself: tests/reliability).
+  for (const int stop : {3500, 12003}) {
+    const auto out = (dir / ("res" + std::to_string(stop) + ".h5")).string();
+    const std::string args = jet + "--set output.checkpoint_every=2 --output " + out;
+    const int st = std::system(("GRANJET_INTERRUPT_AT_STEP=" + std::to_string(stop) + " " +
+                                std::string(GRANJET_BINARY) + " " + args + " >/dev/null 2>&1").c_str());
+    ASSERT_EQ(WEXITSTATUS(st), 130);
+    ASSERT_TRUE(fs::exists(out + ".ckpt"));
+    {
+      const auto state = h5::File::open_read(out + ".ckpt").open_group("state");
+      if (stop > 10000) EXPECT_GT(state.attr_int("n_parked"), 50) << "far ejecta parked in the checkpoint";
+      else EXPECT_GT(state.attr_int("n_rigid"), 300);
+    }
+    ASSERT_EQ(run_granjet(args), 0);
+    auto fa = h5::File::open_read(ref), fb = h5::File::open_read(out);
+    for (const char* n : {"final/x", "final/v", "final/w", "timeseries/kinetic_energy", "timeseries/contacts",
+                          "ejecta/removed/v", "analysis/raw/M/sum_fr"}) {
+      const auto a = fa.read_double(n), b = fb.read_double(n);
+      ASSERT_EQ(a.size(), b.size()) << n;
+      std::size_t diff = 0;
+      for (std::size_t k = 0; k < a.size(); ++k) diff += !same_bits(a[k], b[k]);
+      EXPECT_EQ(diff, 0u) << n << ", stopped after step " << stop;
+    }
   }
   fs::remove_all(dir);
 }
