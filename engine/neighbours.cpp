@@ -501,9 +501,12 @@ void Neighbours::settle_parked(ParticleStore& ps, PairList& pl, Parking& park) {
   // list's tail, from the first pair anchored at c0.
   std::size_t tail = np;
   while (tail > 0 && pair_anchor(pl.i[tail - 1], pl.j[tail - 1]) >= c0) --tail;
+  tail_steps_.resize(np - tail);  // each pair's steps_to_contact (0 for a pair with a grain that is not a candidate)
   for (std::size_t p = tail; p < np; ++p) {
     const std::uint32_t i = pl.i[p], j = pl.j[p];
-    if (i < c0 || j < c0 || steps_to_contact(i, j) < park.horizon) drop(i), drop(j);
+    const double n = i < c0 || j < c0 ? 0.0 : steps_to_contact(i, j);
+    tail_steps_[p - tail] = n;
+    if (n < park.horizon) drop(i), drop(j);
   }
   for (bool changed = true; changed;) {  // the closure: a few passes over the tail
     changed = false;
@@ -514,7 +517,7 @@ void Neighbours::settle_parked(ParticleStore& ps, PairList& pl, Parking& park) {
   }
   double soonest = std::numeric_limits<double>::infinity();
   for (std::size_t p = tail; p < np; ++p)
-    if (kept(pl.i[p]) && kept(pl.j[p])) soonest = std::min(soonest, steps_to_contact(pl.i[p], pl.j[p]));
+    if (kept(pl.i[p]) && kept(pl.j[p])) soonest = std::min(soonest, tail_steps_[p - tail]);
   if (soonest < 9e18) park.steps_apart = std::max<std::int64_t>(1, std::int64_t(soonest) - 1);
 
   // The returned ones to the front: each one past the front swaps with a

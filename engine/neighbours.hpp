@@ -93,6 +93,7 @@ class Neighbours {
   std::vector<std::uint8_t> keep_parked_;     // settle_parked: per candidate slot
   std::vector<std::uint32_t> slot_map_, candidate_items_;
   std::vector<std::uint64_t> tail_keys_;
+  std::vector<double> tail_steps_;
   double d_, skin_;
   std::int64_t rebuilds_ = 0, n_cells_ = 0;
   double origin_[3] = {0, 0, 0};

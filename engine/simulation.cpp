@@ -304,17 +304,18 @@ bool Simulation::free_flight_state(std::size_t s) const {
          not_minus_zero(ps_.wx[s]) && not_minus_zero(ps_.wy[s]) && not_minus_zero(ps_.wz[s]);
 }
 
-const std::uint8_t* Simulation::park_candidates() {
-  const std::size_t na = ps_.n_active();
+const std::uint8_t* Simulation::park_candidates(int threads) {
+  const std::int64_t na = std::int64_t(ps_.n_active());
   const double r2_park = park_radius_ * park_radius_;
-  park_.assign(na, 0);
-  bool any = false;
+  park_.resize(std::size_t(na));
   if (first_step_) return nullptr;  // before the first step only v and w exist
-  for (std::size_t s = ps_.n_wall; s < na; ++s) {
-    if (!ps_.alive[s]) continue;
+  bool any = false;
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1) reduction(|| : any)
+  for (std::int64_t s = 0; s < na; ++s) {
     const double x = ps_.x[s], y = ps_.y[s];
-    const bool candidate = x * x + y * y > r2_park && x * ps_.vx[s] + y * ps_.vy[s] > 0.0 && free_flight_state(s);
-    park_[s] = candidate;
+    const bool candidate = std::size_t(s) >= ps_.n_wall && ps_.alive[s] && x * x + y * y > r2_park &&
+                           x * ps_.vx[s] + y * ps_.vy[s] > 0.0 && free_flight_state(std::size_t(s));
+    park_[std::size_t(s)] = candidate;
     any = any || candidate;
   }
   return any ? park_.data() : nullptr;
@@ -352,7 +353,7 @@ void Simulation::rebuild() {
   if (rigid_jet_ && ps_.n_rigid > 0) release_rigid(step_threads());
   const int T = step_threads();
   Neighbours::Parking park;
-  park.candidates = parking_ ? park_candidates() : nullptr;
+  park.candidates = parking_ ? park_candidates(T) : nullptr;
   park.dt = derived_.contact.dt;
   park.d_min = kDiameter + kRigidMargin;
   park.front_radius = park_radius_ + kDiameter + nb_.skin();

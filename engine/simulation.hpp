@@ -207,7 +207,7 @@ class Simulation {
   void collect_touching(std::size_t nt);
   void release_rigid(int threads);
   void set_rigid_slack(int threads);
-  const std::uint8_t* park_candidates();
+  const std::uint8_t* park_candidates(int threads);
   bool free_flight_state(std::size_t s) const;
   bool lattice_state(std::size_t s) const;
   double rigid_radius2();
