@@ -384,7 +384,7 @@ void Simulation::rebuild() {
 // fixed model left one thread waiting ~15 us per step at the barrier.
 void Simulation::plan_splits(int T) {
   constexpr double kSlot = 5, kWallA = 6, kInc = 3, kWallC = 6, kPair = 2.2, kTouch = 25;
-  // The simulated slots (the parked ones are split evenly: run_step).
+  // The simulated slots (the parked ones go to the last thread: run_step).
   const std::size_t na = ps_.n_simulated(), np = pl_.size(), nw = std::min(ps_.n_wall, na);
   const std::size_t nT = std::size_t(T);
   if (T == 1) {  // one range: nothing to balance, no pass over the pairs (~2% of a 1-thread rebuild)
