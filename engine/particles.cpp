@@ -10,7 +10,13 @@ namespace granjet {
 
 void StaggeredArray::resize(std::size_t n) {
   size_ = n;
-  buf_.resize(offset_ + n + 8, 0.0);
+  buf_.resize(offset_ + n + 8 + spare_, 0.0);
+}
+
+void StaggeredArray::reserve_spare(std::size_t n) {
+  if (n <= spare_) return;
+  spare_ = n;
+  buf_.resize(offset_ + size_ + 8 + spare_, 0.0);
 }
 
 ParticleStore::ParticleStore() {
@@ -25,6 +31,10 @@ const std::vector<const char*>& ParticleStore::double_field_names() {
       "ax_prev",  "ay_prev",  "az_prev",  "alx_prev", "aly_prev", "alz_prev", "x_ref", "y_ref",   "z_ref",
       "rigid_slack"};
   return names;
+}
+
+void ParticleStore::reserve_mirror_slots(std::size_t n) {
+  for (StaggeredArray* a : {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz}) a->reserve_spare(n);
 }
 
 void ParticleStore::resize(std::size_t n) {

@@ -18,6 +18,9 @@ class StaggeredArray {
  public:
   explicit StaggeredArray(unsigned stagger_index = 0) : offset_(8 * (stagger_index % 64) + 8) {}
   void resize(std::size_t n);
+  /// Room for at least `n` doubles from data()[size() + 8] on, kept across
+  /// resizes (Simulation's mirror slots; their values are the caller's).
+  void reserve_spare(std::size_t n);
   std::size_t size() const { return size_; }
   double* data() { return buf_.data() + offset_; }
   const double* data() const { return buf_.data() + offset_; }
@@ -27,6 +30,7 @@ class StaggeredArray {
  private:
   std::size_t offset_;
   std::size_t size_ = 0;
+  std::size_t spare_ = 0;
   std::vector<double> buf_;
 };
 
@@ -63,6 +67,10 @@ struct ParticleStore {
   /// The slots with contacts to compute: walls and grains, not parked, not rigid.
   std::size_t n_simulated() const { return n_active() - n_parked; }
   void resize(std::size_t n);
+  /// Room for `n` mirror slots after the slots of the contact kernel's
+  /// inputs (x, y, z, v, w), at indices size() + 8 on (Simulation::plan_mirrors).
+  void reserve_mirror_slots(std::size_t n);
+  std::size_t mirror_base() const { return size() + 8; }
 
   template <class F> void for_each_double_field(F&& f) {
     StaggeredArray* all[] = {&x,       &y,       &z,       &vx,       &vy,       &vz,       &wx,

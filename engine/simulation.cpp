@@ -182,10 +182,12 @@ void Simulation::restore_counters(std::int64_t step, bool first_step, std::int64
 
 void Simulation::refresh_xyz4(int threads) {
   const std::int64_t na = std::int64_t(ps_.n_active());
-  xyz4_.resize(4 * ps_.size());
+  // Never shrunk: the mirror slots' records follow the slots' (plan_mirrors).
+  xyz4_.resize(std::max(xyz4_.size(), 4 * ps_.size()));
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (std::int64_t s = 0; s < na; ++s) kernels::store_xyz4(xyz4_.data() + 4 * s, ps_.x[s], ps_.y[s], ps_.z[s]);
   xyz4_valid_ = true;
+  mirrors_valid_ = false;
 }
 
 void Simulation::rebuild_incidences() {
@@ -392,6 +394,7 @@ void Simulation::plan_splits(int T) {
     split_bonds_.assign({0, bond_i_.size()});
     for (auto& sc : scratch_) sc.meas_c = sc.meas_a = 0, sc.meas_n = 0;
     split_threads_ = 1;
+    plan_mirrors(1);
     return;
   }
   // The measured seconds per unit of estimate since the last plan, relative
@@ -468,6 +471,67 @@ void Simulation::plan_splits(int T) {
                        : bond_i_.size() * b / nT;
   }
   split_threads_ = T;
+  plan_mirrors(T);
+}
+
+// Mirror slots. On 2 threads the contact pass of one reads the slots of ~1,000
+// pairs whose other end the other thread integrates (~8% of the pairs; ~400
+// slots spread over its whole range, in Morton order). Read in place, each of
+// those slots' lines (9 arrays and the packed positions) goes back and forth
+// between the cores at every step: the owner writes it, the reader pulls it,
+// and the owner's next write has to take it back. At ~200 ns a transfer (a
+// host phase where a line's round trip between the two vCPUs took ~400 ns)
+// that cost ~24 us per step in perf/micro/mirror_slots.cpp, against ~5 us
+// when the owner copies those slots to contiguous mirrors after its AB2 pass
+// and the reader reads the copies (perf/STEP.md, fifteenth session). The
+// copies are the same bits, so the contact pass computes the same forces.
+void Simulation::plan_mirrors(int T) {
+  mirror_slot_.clear();
+  mirror_epoch_ = pairs_epoch_;
+  mirrors_valid_ = false;
+  if (T < 2) return;
+  const std::size_t ns = ps_.n_simulated(), np = pl_.size(), nT = std::size_t(T);
+  owner_.resize(ns);
+  for (std::size_t t = 0; t < nT; ++t)
+    std::fill(owner_.begin() + std::ptrdiff_t(split_slots_[t]), owner_.begin() + std::ptrdiff_t(split_slots_[t + 1]),
+              std::uint8_t(t));
+  mirror_of_.assign(ns, 0);
+  const std::uint32_t *pi = pl_.i.data(), *pj = pl_.j.data();
+  for (std::size_t t = 0; t < nT; ++t)
+    for (std::size_t p = split_pairs_[t]; p < split_pairs_[t + 1]; ++p) {
+      if (owner_[pi[p]] != t) mirror_of_[pi[p]] = 1;
+      if (owner_[pj[p]] != t) mirror_of_[pj[p]] = 1;
+    }
+  for (std::size_t s = 0; s < ns; ++s)
+    if (mirror_of_[s]) {
+      mirror_slot_.push_back(std::uint32_t(s));
+      mirror_of_[s] = std::uint32_t(mirror_slot_.size());  // its mirror + 1
+    }
+  mirror_begin_.assign(nT + 1, mirror_slot_.size());
+  for (std::size_t t = 0; t < nT; ++t)
+    mirror_begin_[t] = std::size_t(std::lower_bound(mirror_slot_.begin(), mirror_slot_.end(), split_slots_[t]) -
+                                   mirror_slot_.begin());
+  const std::size_t base = ps_.mirror_base(), nm = mirror_slot_.size();
+  ps_.reserve_mirror_slots(nm);
+  if (xyz4_.size() < 4 * (base + nm)) xyz4_.resize(4 * (base + nm));
+  mirror_i_.resize(np), mirror_j_.resize(np);
+  for (std::size_t t = 0; t < nT; ++t)
+    for (std::size_t p = split_pairs_[t]; p < split_pairs_[t + 1]; ++p) {
+      const std::uint32_t i = pi[p], j = pj[p];
+      mirror_i_[p] = owner_[i] != t ? std::uint32_t(base + mirror_of_[i] - 1) : i;
+      mirror_j_[p] = owner_[j] != t ? std::uint32_t(base + mirror_of_[j] - 1) : j;
+    }
+}
+
+// The mirrors [begin, end) take their slots' kernel inputs.
+void Simulation::fill_mirrors(std::size_t begin, std::size_t end) {
+  const std::size_t base = ps_.mirror_base();
+  double* const fields[] = {ps_.x.data(),  ps_.y.data(),  ps_.z.data(),  ps_.vx.data(), ps_.vy.data(),
+                            ps_.vz.data(), ps_.wx.data(), ps_.wy.data(), ps_.wz.data()};
+  for (double* a : fields)
+    for (std::size_t k = begin; k < end; ++k) a[base + k] = a[mirror_slot_[k]];
+  double* xyz4 = xyz4_.data();
+  for (std::size_t k = begin; k < end; ++k) std::memcpy(xyz4 + 4 * (base + k), xyz4 + 4 * mirror_slot_[k], 4 * sizeof(double));
 }
 
 // The rebuild decision of the end of a step, from the state alone (after a
@@ -563,8 +627,11 @@ void Simulation::run_step() {
       ps_.n_rigid > 0 ? (ps_.z[na0] + kernels::ab2_drift_delta(-1.0, derived_.contact.dt)) - ps_.z_ref[na0] : 0.0;
   bool observed = false;
   // Planned at a rebuild; again whenever the lists changed under it (a restore, a test's mutation).
-  if (split_threads_ != T || split_slots_.back() != ps_.n_simulated() || split_pairs_.back() != pl_.size()) plan_splits(T);
+  if (split_threads_ != T || split_slots_.back() != ps_.n_simulated() || split_pairs_.back() != pl_.size() ||
+      mirror_epoch_ != pairs_epoch_)
+    plan_splits(T);
   if (!xyz4_valid_) refresh_xyz4();
+  if (!mirrors_valid_) fill_mirrors(0, mirror_slot_.size());
   if (!force_history_valid_ || force_history_.size() != ps_.n_active()) {
     force_history_.assign(ps_.n_active(), kernels::kForceUnknown);
     force_history_valid_ = true;
@@ -586,12 +653,15 @@ void Simulation::run_step() {
     const std::size_t nw = std::min(ps_.n_wall, ns);
     const bool clock = timing || (planned_split && nt > 1);  // plan_splits' feedback
     const double a0 = clock ? omp_get_wtime() : 0.0;
+    // The planned team reads the other threads' slots through their mirrors.
+    const bool mirrored = planned_split && nt > 1;
     if (planned_split) {
-      contact_pass<B>(sc, split_pairs_[t], split_pairs_[t + 1]);
+      contact_pass<B>(sc, split_pairs_[t], split_pairs_[t + 1], mirrored ? mirror_i_.data() : pl_.i.data(),
+                      mirrored ? mirror_j_.data() : pl_.j.data());
       bond_pass<B>(split_bonds_[t], split_bonds_[t + 1]);
       wall_precheck<B>(sc, std::min(split_anchor_[t], nw), std::min(split_anchor_[t + 1], nw));
     } else {
-      contact_pass<B>(sc, np * t / nt, np * (t + 1) / nt);
+      contact_pass<B>(sc, np * t / nt, np * (t + 1) / nt, pl_.i.data(), pl_.j.data());
       bond_pass<B>(nbond * t / nt, nbond * (t + 1) / nt);
       wall_precheck<B>(sc, ps_.n_wall * t / nt, ps_.n_wall * (t + 1) / nt);
     }
@@ -618,6 +688,7 @@ void Simulation::run_step() {
       }
       if (nt > 1) step_barrier_.wait(unsigned(nt));
       if (!failure) integrate<B>(sc, sb, se, dz_rigid, store_forces(sb)), integrate_parked<B>(sc, pb, pe, dz_rigid);
+      if (mirrored && !failure) fill_mirrors(mirror_begin_[t], mirror_begin_[t + 1]);
     } else {
       // Gather and AB2 chunk by chunk, the forces in a buffer that stays in
       // L1 (no one reads them after AB2 at a step without an observer).
@@ -631,6 +702,9 @@ void Simulation::run_step() {
         integrate<B>(sc, cb, ce, dz_rigid, f);
       }
       integrate_parked<B>(sc, pb, pe, dz_rigid);
+      // This thread's slots that the others read, for the next step (its
+      // AB2 pass and checks have written them).
+      if (mirrored) fill_mirrors(mirror_begin_[t], mirror_begin_[t + 1]);
       if (clock && !first_step_) sc.meas_c += a1 - a0, sc.meas_a += omp_get_wtime() - a2, ++sc.meas_n;
     }
     if (timing) {
@@ -652,6 +726,8 @@ void Simulation::run_step() {
     // the barriers in body() find no team and return at once.
     body();
   }
+  // Without the planned team no thread refreshed its mirrors.
+  mirrors_valid_ = mirror_slot_.empty() || (threads_in_step_ == std::size_t(T) && !failure);
   if (failure) std::rethrow_exception(failure);
   if (!observed) {
     suspect_ = false;
@@ -699,14 +775,15 @@ void Simulation::wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t
 // no longer do), then the contact kernel over the touching ones in SIMD
 // batches (the remainder through the same function on double: bitwise the
 // same, kernels/simd.hpp), then their incidence bits for the gather.
+// pi and pj: the pairs' slots, or their mirrors (plan_mirrors).
 template <class T>
-void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end) {
+void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end, const std::uint32_t* pi,
+                              const std::uint32_t* pj) {
   constexpr std::size_t W = kernels::LanesOf<T>::value;
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
   const double *vx = ps_.vx.data(), *vy = ps_.vy.data(), *vz = ps_.vz.data();
   const double *wx = ps_.wx.data(), *wy = ps_.wy.data(), *wz = ps_.wz.data();
   const double* xyz4 = xyz4_.data();
-  const std::uint32_t *pi = pl_.i.data(), *pj = pl_.j.data();
   const std::uint8_t* live = pl_.live.data();
   std::uint8_t* touch = pl_.touch.data();
   const double d2 = kDiameter * kDiameter;
@@ -818,8 +895,9 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   // record per pair written by either core.
   sc.wall_fz.clear();
   const std::size_t n_wall = ps_.n_wall;
+  const std::uint32_t* slot_j = pl_.j.data();  // not a mirror's index
   for (std::size_t q = 0; q < nc; ++q)
-    if (pj[tp[q]] < n_wall) sc.wall_fz.push_back(pl_.force[tp[q]].fz);
+    if (slot_j[tp[q]] < n_wall) sc.wall_fz.push_back(pl_.force[tp[q]].fz);
   for (std::size_t q = 0; q < nc; ++q) {
     const std::uint32_t p = tp[q];
     bits[ei[p] >> 6] |= std::uint64_t(1) << (ei[p] & 63);

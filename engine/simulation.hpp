@@ -126,6 +126,9 @@ class Simulation {
   int threads_for_work() const;
   /// The threads the last step ran on.
   int last_step_threads() const { return int(threads_in_step_); }
+  /// Slots of the current thread plan whose copies the other threads' contact
+  /// passes read (plan_mirrors; 0 on one thread).
+  std::size_t mirrored_slots() const { return mirror_slot_.size(); }
   /// Tests: on 2 threads, cut the contact phase's slots at fraction `contact`
   /// of the active slots and the gather + AB2 phase's at `integrate`,
   /// instead of the measured plan (negative: the plan). The run must not
@@ -218,7 +221,11 @@ class Simulation {
   void set_reference_drift(int threads);
   int step_threads() const;
   template <class B> void run_step();
-  template <class T> void contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end);
+  template <class T>
+  void contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end, const std::uint32_t* pi,
+                    const std::uint32_t* pj);
+  void plan_mirrors(int T);
+  void fill_mirrors(std::size_t begin, std::size_t end);
   template <class T> void bond_pass(std::size_t begin, std::size_t end);
   // Forces and torques of the slots [begin, end): f[k][s - begin] for fx, fy,
   // fz, tx, ty, tz; ps_'s own fields or a chunk buffer.
@@ -276,6 +283,16 @@ class Simulation {
   std::vector<double> planned_c_, planned_a_;  // per thread: the estimate of its range
   int rate_threads_ = 0;                                 // the T the rates were measured for
   int split_threads_ = 0;                                // the T they were planned for; 0: replan
+  // Mirror slots (plan_mirrors): copies, after the slots, of the slots one
+  // thread integrates and another's contact pass reads, written by their
+  // owner at the end of each step; the pair ends as that contact pass reads them.
+  std::vector<std::uint32_t> mirror_slot_;    // the mirrored slots, ascending
+  std::vector<std::size_t> mirror_begin_;     // per thread: its first entry of mirror_slot_
+  std::vector<std::uint32_t> mirror_i_, mirror_j_;  // per pair: i and j, or their mirrors
+  std::vector<std::uint32_t> mirror_of_;      // plan_mirrors' scratch: per slot, its mirror + 1
+  std::vector<std::uint8_t> owner_;           // plan_mirrors' scratch: per slot, its thread
+  std::int64_t mirror_epoch_ = -1;            // the pairs_epoch_ of the plan
+  bool mirrors_valid_ = false;                // the copies hold the slots' values
   std::vector<double> bfx_, bfy_, bfz_;                 // bond forces on the first wall of each bond
   std::vector<std::uint32_t> bond_i_, bond_j_;
   std::vector<std::uint32_t> wall_bond_start_, wall_bond_;  // per wall: bond << 1 | (wall is second)

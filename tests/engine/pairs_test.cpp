@@ -718,25 +718,60 @@ TEST(Determinism, ThreadCutsDoNotChangeTheRun) {
   b.preset("cone");
   for (const char* s : {"jet.grains=300", "jet.z_start=1.05", "run.steps=500"}) b.set(s);
   const Config cfg = b.resolve();
+  // Apart, each thread's contact pass reads slots the other integrates,
+  // through their mirrors (Simulation::plan_mirrors): how many, at most.
+  std::size_t mirrored = 0;
   auto run = [&](int threads, double contact, double integrate, std::int64_t* second_thread_steps) {
     const scenes::ThreadCount count(threads);
     Simulation sim(cfg, derive(cfg));
     sim.set_min_slots_per_thread(1);
     sim.set_thread_cuts_for_tests(contact, integrate);
     sim.set_phase_timing(true);
-    for (int k = 0; k < 500; ++k) sim.step();
+    mirrored = 0;
+    for (int k = 0; k < 500; ++k) sim.step(), mirrored = std::max(mirrored, sim.mirrored_slots());
     if (second_thread_steps) *second_thread_steps = sim.phase_times().size() > 1 ? sim.phase_times()[1].steps : 0;
     return state_by_id(sim.particles());
   };
   const auto ref = run(1, -1, -1, nullptr);
+  EXPECT_EQ(mirrored, 0u) << "one thread reads no mirrors";
   const std::pair<double, double> cuts[] = {{0.0, 0.0}, {1.0, 1.0}, {0.2, 0.7}, {0.8, 0.1}, {0.0, 1.0}};
   for (const auto& [c, a] : cuts) {
     std::int64_t second = 0;
     const auto st = run(2, c, a, &second);
     EXPECT_EQ(second, 500) << "the second thread did not take part";
+    if (c != a) EXPECT_GT(mirrored, 50u) << "cuts " << c << ", " << a << ": no pairs read through mirrors";
     ASSERT_EQ(st.size(), ref.size()) << "cuts " << c << ", " << a;
     EXPECT_EQ(std::memcmp(st.data(), ref.data(), st.size() * sizeof(double)), 0) << "cuts " << c << ", " << a;
   }
+}
+
+TEST(Determinism, MirrorsFollowChangesMadeBetweenSteps) {
+  // The cone jet on its target on 2 threads with the phases cut apart, so
+  // that most pairs are read through mirror slots; between steps every
+  // grain's velocity and position is changed (as a test or a restore may),
+  // and the next step's contact pass must see the new values, not the
+  // mirrors of the old ones. Bitwise the 1-thread run with the same changes.
+  ConfigBuilder b;
+  b.preset("cone");
+  for (const char* s : {"jet.grains=300", "jet.z_start=1.05", "run.steps=600"}) b.set(s);
+  const Config cfg = b.resolve();
+  auto run = [&](int threads) {
+    const scenes::ThreadCount count(threads);
+    Simulation sim(cfg, derive(cfg));
+    sim.set_min_slots_per_thread(1);
+    sim.set_thread_cuts_for_tests(0.3, 0.7);
+    for (int k = 0; k < 600; ++k) {
+      if (k % 150 == 149) {
+        ParticleStore& ps = sim.particles_mut();
+        for (std::size_t s = ps.n_wall; s < ps.n_active(); ++s) ps.vx[s] += 1e-3, ps.z[s] -= 1e-4;
+      }
+      sim.step();
+    }
+    return state_by_id(sim.particles());
+  };
+  const auto ref = run(1), two = run(2);
+  ASSERT_EQ(two.size(), ref.size());
+  EXPECT_EQ(std::memcmp(two.data(), ref.data(), two.size() * sizeof(double)), 0);
 }
 
 TEST(Determinism, FreeFlightAb2DoesNotChangeTheRun) {
