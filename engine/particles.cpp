@@ -34,7 +34,7 @@ const std::vector<const char*>& ParticleStore::double_field_names() {
 }
 
 void ParticleStore::reserve_mirror_slots(std::size_t n) {
-  for (StaggeredArray* a : {&x, &y, &z, &vx, &vy, &vz, &wx, &wy, &wz}) a->reserve_spare(n);
+  for (StaggeredArray* a : {&vx, &vy, &vz, &wx, &wy, &wz}) a->reserve_spare(n);
 }
 
 void ParticleStore::resize(std::size_t n) {

@@ -68,7 +68,7 @@ struct ParticleStore {
   std::size_t n_simulated() const { return n_active() - n_parked; }
   void resize(std::size_t n);
   /// Room for `n` mirror slots after the slots of the contact kernel's
-  /// inputs (x, y, z, v, w), at indices size() + 8 on (Simulation::plan_mirrors).
+  /// inputs v and w, at indices size() + 8 on (Simulation::plan_mirrors).
   void reserve_mirror_slots(std::size_t n);
   std::size_t mirror_base() const { return size() + 8; }
 

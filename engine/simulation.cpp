@@ -477,7 +477,7 @@ void Simulation::plan_splits(int T) {
 // Mirror slots. On 2 threads the contact pass of one reads the slots of ~1,000
 // pairs whose other end the other thread integrates (~8% of the pairs; ~400
 // slots spread over its whole range, in Morton order). Read in place, each of
-// those slots' lines (9 arrays and the packed positions) goes back and forth
+// those slots' lines (6 arrays and the packed positions) goes back and forth
 // between the cores at every step: the owner writes it, the reader pulls it,
 // and the owner's next write has to take it back. At ~200 ns a transfer (a
 // host phase where a line's round trip between the two vCPUs took ~400 ns)
@@ -523,11 +523,11 @@ void Simulation::plan_mirrors(int T) {
     }
 }
 
-// The mirrors [begin, end) take their slots' kernel inputs.
+// The mirrors [begin, end) take their slots' kernel inputs: the packed
+// position, the velocity and the spin.
 void Simulation::fill_mirrors(std::size_t begin, std::size_t end) {
   const std::size_t base = ps_.mirror_base();
-  double* const fields[] = {ps_.x.data(),  ps_.y.data(),  ps_.z.data(),  ps_.vx.data(), ps_.vy.data(),
-                            ps_.vz.data(), ps_.wx.data(), ps_.wy.data(), ps_.wz.data()};
+  double* const fields[] = {ps_.vx.data(), ps_.vy.data(), ps_.vz.data(), ps_.wx.data(), ps_.wy.data(), ps_.wz.data()};
   for (double* a : fields)
     for (std::size_t k = begin; k < end; ++k) a[base + k] = a[mirror_slot_[k]];
   double* xyz4 = xyz4_.data();
@@ -780,7 +780,8 @@ template <class T>
 void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t end, const std::uint32_t* pi,
                               const std::uint32_t* pj) {
   constexpr std::size_t W = kernels::LanesOf<T>::value;
-  const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
+  // Positions from the packed records (one line per particle, and the same
+  // bits as x, y, z), velocities and spins from their arrays.
   const double *vx = ps_.vx.data(), *vy = ps_.vy.data(), *vz = ps_.vz.data();
   const double *wx = ps_.wx.data(), *wy = ps_.wy.data(), *wz = ps_.wz.data();
   const double* xyz4 = xyz4_.data();
@@ -840,8 +841,10 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
     // read W at a time, every vector load waited for the W scalar stores
     // just before it (no store-to-load forwarding from narrow stores into a
     // wide load). This section took 20 ns per touching pair then, and takes
-    // ~16 now (TSC, 1 thread), of which the kernel is ~3 and the fill's 18
-    // scalar loads from 9 arrays most of the rest (perf/STEP.md).
+    // ~16 (TSC, 1 thread), of which the kernel is ~3 and the fill's 18
+    // scalar loads from 9 arrays most of the rest (perf/STEP.md); the
+    // positions now come from the packed records (2 of the 18 loads' lines
+    // per particle fewer, and no x, y, z mirrors to write).
     constexpr std::size_t kBlock = 64;
     static_assert(kBlock % W == 0);
     alignas(64) double in[12][kBlock];
@@ -850,7 +853,8 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
       const std::size_t nb = std::min(kBlock, (nc - k) / W * W);
       for (std::size_t l = 0; l < nb; ++l) {
         const std::uint32_t p = tp[k + l], i = pi[p], j = pj[p];
-        in[0][l] = x[i] - x[j], in[1][l] = y[i] - y[j], in[2][l] = z[i] - z[j];
+        const double *ri = xyz4 + 4 * std::size_t(i), *rj = xyz4 + 4 * std::size_t(j);
+        in[0][l] = ri[0] - rj[0], in[1][l] = ri[1] - rj[1], in[2][l] = ri[2] - rj[2];
         suspect = blowup_test(i, j, in[0][l], in[1][l], in[2][l]) || suspect;
         in[3][l] = vx[i] - vx[j], in[4][l] = vy[i] - vy[j], in[5][l] = vz[i] - vz[j];
         in[6][l] = wx[i] + wx[j], in[7][l] = wy[i] + wy[j], in[8][l] = wz[i] + wz[j];
@@ -878,8 +882,9 @@ void Simulation::contact_pass(ThreadScratch& sc, std::size_t begin, std::size_t 
   }
   for (; k < nc; ++k) {
     const std::uint32_t p = tp[k], i = pi[p], j = pj[p];
-    suspect = blowup_test(i, j, x[i] - x[j], y[i] - y[j], z[i] - z[j]) || suspect;
-    kernels::PairState<double> s{{x[i] - x[j], y[i] - y[j], z[i] - z[j]},
+    const double *ri = xyz4 + 4 * std::size_t(i), *rj = xyz4 + 4 * std::size_t(j);
+    suspect = blowup_test(i, j, ri[0] - rj[0], ri[1] - rj[1], ri[2] - rj[2]) || suspect;
+    kernels::PairState<double> s{{ri[0] - rj[0], ri[1] - rj[1], ri[2] - rj[2]},
                                  {vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]},
                                  {wx[i] + wx[j], wy[i] + wy[j], wz[i] + wz[j]}};
     kernels::Vec3<double> h{pl_.dtx[p], pl_.dty[p], pl_.dtz[p]};
