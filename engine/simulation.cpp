@@ -496,6 +496,7 @@ void Simulation::plan_mirrors(int T) {
     std::fill(owner_.begin() + std::ptrdiff_t(split_slots_[t]), owner_.begin() + std::ptrdiff_t(split_slots_[t + 1]),
               std::uint8_t(t));
   mirror_of_.assign(ns, 0);
+  mirror_slot_.reserve(ns);  // the bound (below), not the count, sets the capacity
   const std::uint32_t *pi = pl_.i.data(), *pj = pl_.j.data();
   for (std::size_t t = 0; t < nT; ++t)
     for (std::size_t p = split_pairs_[t]; p < split_pairs_[t + 1]; ++p) {
@@ -511,9 +512,12 @@ void Simulation::plan_mirrors(int T) {
   for (std::size_t t = 0; t < nT; ++t)
     mirror_begin_[t] = std::size_t(std::lower_bound(mirror_slot_.begin(), mirror_slot_.end(), split_slots_[t]) -
                                    mirror_slot_.begin());
-  const std::size_t base = ps_.mirror_base(), nm = mirror_slot_.size();
-  ps_.reserve_mirror_slots(nm);
-  if (xyz4_.size() < 4 * (base + nm)) xyz4_.resize(4 * (base + nm));
+  // Room for as many mirrors as there are slots, their bound: how many there
+  // are follows the cut, which follows measured times, and a warm run must
+  // not allocate (tests/engine/allocation_test.cpp).
+  const std::size_t base = ps_.mirror_base();
+  ps_.reserve_mirror_slots(ns);
+  if (xyz4_.size() < 4 * (base + ns)) xyz4_.resize(4 * (base + ns));
   mirror_i_.resize(np), mirror_j_.resize(np);
   for (std::size_t t = 0; t < nT; ++t)
     for (std::size_t p = split_pairs_[t]; p < split_pairs_[t + 1]; ++p) {
