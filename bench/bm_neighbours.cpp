@@ -14,6 +14,7 @@ void BM_Rebuild(benchmark::State& st, const Simulation& base, bool release) {
   Simulation sim = base;
   if (release) {
     sim.release_all_rigid();
+    sim.set_parking(false);
     sim.step();
   }
   granjet::Neighbours nb = sim.neighbours();

@@ -16,7 +16,7 @@ void BM_StepImpact(benchmark::State& st) {
   const int threads = int(st.range(0));
   const bool rigid = st.range(1) != 0;
   Simulation sim = granjet::bench::impact_state();  // a copy: each benchmark starts at t ~ 40
-  if (!rigid) sim.release_all_rigid();
+  if (!rigid) sim.release_all_rigid(), sim.set_parking(false);  // every grain simulated
   omp_set_num_threads(threads);
   sim.step();  // the first step of the copy may rebuild
   const auto rebuilds0 = sim.neighbours().rebuilds();

@@ -457,17 +457,31 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   auto& ps = sim.particles_mut();
   auto pg = st.open_group("particles");
   const auto ids = pg.read_int("id");
+  const std::size_t walls = ps.n_wall;  // the target's, from the configuration
   ps.n_wall = std::size_t(st.attr_int("n_wall"));
   ps.n_rigid = std::size_t(st.attr_int("n_rigid"));
   ps.n_parked = st.has_attr("n_parked") ? std::size_t(st.attr_int("n_parked")) : 0;  // none before they existed
+  // What the step indexes by must be consistent, or a damaged checkpoint
+  // would be read out of bounds rather than refused.
+  auto damaged = [&](const std::string& what) {
+    return BadInput("checkpoint " + path + " is damaged (" + what + "); use --overwrite to start afresh");
+  };
+  if (ps.n_wall != walls) throw damaged("n_wall " + std::to_string(ps.n_wall) + ", the target has " + std::to_string(walls));
+  if (ps.n_wall + ps.n_rigid + ps.n_parked > ids.size())
+    throw damaged("n_wall + n_rigid + n_parked = " + std::to_string(ps.n_wall + ps.n_rigid + ps.n_parked) + " > " +
+                  std::to_string(ids.size()) + " particles");
   ps.resize(ids.size());
   for (std::size_t s = 0; s < ids.size(); ++s) ps.id[s] = std::uint32_t(ids[s]);
   const auto alive = pg.read_int("alive");
+  if (alive.size() != ids.size()) throw damaged("particles/alive has " + std::to_string(alive.size()) + " entries, not " + std::to_string(ids.size()));
   for (std::size_t s = 0; s < ids.size(); ++s) ps.alive[s] = std::uint8_t(alive[s]);
   std::size_t k = 0;
   const auto& names = ParticleStore::double_field_names();
   ps.for_each_double_field([&](StaggeredArray& a) {
-    const auto v = pg.read_double(names[k++]);
+    const std::string name = names[k++];
+    const auto v = pg.read_double(name);
+    if (v.size() != ids.size())
+      throw damaged("particles/" + name + " has " + std::to_string(v.size()) + " entries, not " + std::to_string(ids.size()));
     std::copy(v.begin(), v.end(), a.data());
   });
   auto& pl = sim.pairs_mut();
@@ -479,6 +493,13 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   pl.dty = pr.read_double("dty");
   pl.dtz = pr.read_double("dtz");
   const auto live = pr.read_int("live"), touch = pr.read_int("touch");
+  const std::size_t np = pl.i.size();
+  for (const std::size_t n : {pl.j.size(), pl.dtx.size(), pl.dty.size(), pl.dtz.size(), live.size(), touch.size()})
+    if (n != np) throw damaged("the pair arrays differ in length (" + std::to_string(n) + " against " + std::to_string(np) + ")");
+  for (std::size_t p = 0; p < np; ++p)
+    if (std::max(pl.i[p], pl.j[p]) >= ps.n_simulated() || pl.i[p] == pl.j[p])
+      throw damaged("pair " + std::to_string(p) + " joins slots " + std::to_string(pl.i[p]) + " and " +
+                    std::to_string(pl.j[p]) + " of " + std::to_string(ps.n_simulated()) + " simulated");
   pl.live.assign(live.begin(), live.end());
   pl.touch.assign(touch.begin(), touch.end());
   pl.force.assign(pl.i.size(), PairList::Force{});
@@ -498,7 +519,11 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   }
   sim.restore_reference_drift(drift);
   sim.restore_counters(st.attr_int("step"), st.attr_int("first_step") != 0, st.attr_int("grains_alive"));
-  if (st.has_attr("park_deadline")) sim.restore_park_deadline(st.attr_int("park_deadline"));
+  if (st.has_attr("park_deadline")) {
+    const std::int64_t deadline = st.attr_int("park_deadline");
+    if (deadline < st.attr_int("step")) throw damaged("park_deadline " + std::to_string(deadline) + " before its step");
+    sim.restore_park_deadline(deadline);
+  }
 
   auto ac = st.open_group("accumulators");
   acc.impulse_z = ac.attr_double("impulse_z");

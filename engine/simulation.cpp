@@ -199,7 +199,9 @@ void Simulation::rebuild_incidences() {
 void Simulation::release_all_rigid() {
   ps_.n_rigid = 0;
   ps_.n_parked = 0;  // the parked slots are simulated ones again (before the tail's, which join them)
-  park_deadline_ = std::numeric_limits<std::int64_t>::max();
+  // Due now, also for a decision taken again from the state (after a
+  // mutation): the former parked grains have no pairs until that rebuild.
+  park_deadline_ = step_;
   rebuild_pending_ = rebuild_known_ = true;
 }
 
@@ -1146,12 +1148,14 @@ void Simulation::first_step_history(std::size_t begin, std::size_t end, const Sl
 }
 
 // SPEC §7: out of the cylinder r < R_out or below z_min, recorded at t(n+1).
-// The slots are those the AB2 pass found leaving (its test is this one), in
-// ascending slot order: no pass over every slot on one thread.
+// The slots are those the AB2 pass found leaving (its test is this one): no
+// pass over every slot on one thread. Recorded in id order, so that the
+// records and the sums over them do not follow the slot order (which the
+// rigid jet and the parked grains change).
 void Simulation::remove_grains() {
   leaving_.clear();
   for (const auto& sc : scratch_) leaving_.insert(leaving_.end(), sc.leaving_slots.begin(), sc.leaving_slots.end());
-  std::sort(leaving_.begin(), leaving_.end());
+  std::sort(leaving_.begin(), leaving_.end(), [this](std::uint32_t a, std::uint32_t b) { return ps_.id[a] < ps_.id[b]; });
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
   const double t = derived_.t_start + double(step_ + 1) * derived_.contact.dt;
   for (const std::uint32_t s : leaving_) {

@@ -94,10 +94,13 @@ class Simulation {
   std::int64_t parked_grains() const { return std::int64_t(ps_.n_parked); }
   /// The radius beyond which outgoing grains may be parked.
   double park_radius() const { return park_radius_; }
-  /// Releases every rigid grain into the simulation at the next step (as if
-  /// run.rigid_jet were false from here on; the dynamics do not change),
-  /// and returns every parked one.
+  /// Releases every rigid grain into the simulation and returns every parked
+  /// one, at a rebuild before the next step (the dynamics do not change).
+  /// Later rebuilds still park far grains unless set_parking(false).
   void release_all_rigid();
+  /// run.rigid_jet's parking of far grains at the rebuilds from here on
+  /// (benchmarks of a run that simulates every grain switch it off).
+  void set_parking(bool on) { parking_ = on; }
   /// Wall seconds per thread in each phase of the steps since timing was
   /// switched on (GRANJET_PHASE_TIMES=1 in the environment, or here), and the
   /// items each handled: for profiling where a step's time goes on 1 and 2

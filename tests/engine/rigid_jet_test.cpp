@@ -10,6 +10,8 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <map>
 #include <string>
 #include <tuple>
@@ -105,7 +107,7 @@ TEST(RigidJet, DynamicsAreBitwiseThoseOfSimulatingEveryGrain) {
   EXPECT_GT(max_parked, 100) << "outgoing ejecta beyond " << rigid.park_radius();
 }
 
-// Far grains on paths that meet (Simulation::choose_parked): each pair must
+// Far grains on paths that meet (Simulation::park_candidates, Neighbours::settle_parked): each pair must
 // be back in the simulation before it touches, whoever parked it, a pair
 // flying side by side stays parked, and a grain that had a force at the last
 // steps is not parked. The run is bitwise the one that parks
@@ -209,7 +211,9 @@ TEST(RigidJet, KineticEnergyAndMomentumCountTheRigidTailAsItsGrainsMove) {
 }
 
 TEST(RigidJet, TwoThreadsAndScalarGiveTheSameRun) {
-  const Config c1 = small_jet(true, {"run.t_max=8"}), cs = small_jet(true, {"run.t_max=8", "run.kernel=scalar"});
+  // To t = 30: the impact, with far ejecta parked (on the last thread's
+  // slots) and the pairs across the threads' cut read through mirrors.
+  const Config c1 = small_jet(true), cs = small_jet(true, {"run.kernel=scalar"});
   Simulation a(c1, derive(c1)), b(c1, derive(c1)), s(cs, derive(cs));
   b.set_min_slots_per_thread(1);  // 2 threads however few the active slots
   s.set_min_slots_per_thread(1);
@@ -217,11 +221,18 @@ TEST(RigidJet, TwoThreadsAndScalarGiveTheSameRun) {
     scenes::ThreadCount one(1);
     while (!a.done()) a.step();
   }
+  std::int64_t parked = 0;
+  std::size_t mirrored = 0;
   {
     scenes::ThreadCount two(2);
-    while (!b.done()) b.step();
+    while (!b.done()) {
+      b.step();
+      parked = std::max(parked, b.parked_grains()), mirrored = std::max(mirrored, b.mirrored_slots());
+    }
     while (!s.done()) s.step();
   }
+  EXPECT_GT(parked, 50) << "no grain was parked on 2 threads";
+  EXPECT_GT(mirrored, 20u) << "no pair was read through a mirror";
   expect_same_grains(a, b, "1 vs 2 threads");
   expect_same_grains(a, s, "simd vs scalar");
   EXPECT_EQ(a.contacts(), b.contacts());
@@ -293,9 +304,10 @@ TEST(RigidJet, ProfilesEjectaAndSnapshotsAgreeWithSimulatingEveryGrain) {
 namespace granjet {
 
 TEST(RigidJet, InterruptedRunResumesToTheSameDatasets) {
-  // The rigid tail, the slacks, the parked grains and the force histories
-  // that choose the next ones are in the checkpoint: a run interrupted while
-  // the jet is still rigid, or once far ejecta are parked, resumes bitwise.
+  // The rigid tail, the slacks, the parked grains and the rebuild they need
+  // are in the checkpoint (the next candidates follow from the state alone):
+  // a run interrupted while the jet is still rigid, or once far ejecta are
+  // parked, resumes bitwise.
   char tmpl[] = "/tmp/granjet_rigid_XXXXXX";
   const fs::path dir = mkdtemp(tmpl);
   const std::string jet =
@@ -316,8 +328,33 @@ TEST(RigidJet, InterruptedRunResumesToTheSameDatasets) {
     ASSERT_TRUE(fs::exists(out + ".ckpt"));
     {
       const auto state = h5::File::open_read(out + ".ckpt").open_group("state");
-      if (stop > 10000) EXPECT_GT(state.attr_int("n_parked"), 50) << "far ejecta parked in the checkpoint";
-      else EXPECT_GT(state.attr_int("n_rigid"), 300);
+      if (stop > 10000) {
+        EXPECT_GT(state.attr_int("n_parked"), 50) << "far ejecta parked in the checkpoint";
+        EXPECT_GT(state.attr_int("park_deadline"), state.attr_int("step")) << "and the rebuild they need";
+      } else {
+        EXPECT_GT(state.attr_int("n_rigid"), 300);
+      }
+    }
+    if (stop > 10000) {
+      // A damaged checkpoint (more parked grains than particles) is refused,
+      // naming it, and neither it nor the interrupted file is touched.
+      const auto bad = (dir / "bad.h5").string();
+      fs::copy_file(out, bad), fs::copy_file(out + ".ckpt", bad + ".ckpt");
+      h5::File::open_rw(bad + ".ckpt").open_group("state").attr("n_parked", std::int64_t(1) << 40);
+      const auto size = fs::file_size(bad + ".ckpt");
+      const auto log = (dir / "bad.log").string();
+      const std::string bad_args = jet + "--set output.checkpoint_every=2 --output " + bad;
+      const int st = std::system((std::string(GRANJET_BINARY) + " " + bad_args + " >" + log + " 2>&1").c_str());
+      EXPECT_EQ(WEXITSTATUS(st), 2);
+      std::ifstream in(log);
+      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      EXPECT_NE(text.find("checkpoint " + bad + ".ckpt is damaged"), std::string::npos) << text;
+      EXPECT_EQ(fs::file_size(bad + ".ckpt"), size);
+      auto bytes = [](const std::string& f) {
+        std::ifstream is(f, std::ios::binary);
+        return std::string((std::istreambuf_iterator<char>(is)), std::istreambuf_iterator<char>());
+      };
+      EXPECT_TRUE(bytes(bad) == bytes(out)) << "the interrupted run's file changed";
     }
     ASSERT_EQ(run_granjet(args), 0);
     auto fa = h5::File::open_read(ref), fb = h5::File::open_read(out);
