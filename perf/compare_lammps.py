@@ -153,12 +153,27 @@ class Timed:
 
     quiet_limit = 0.3
     quiet_wait = 0.0
+    # build/bench/micro_core_to_core: a cache line's round trip between the two cores (ns), measured
+    # just before each run. The VM's two vCPUs are ~90 ns apart in some host phases and ~400 ns in
+    # others, and a 2-thread granjet run took ~7.5 s in the first and ~11 s in the second (perf/STEP.md,
+    # fifteenth session); LAMMPS's ranks, which share no memory, hardly notice.
+    core_probe = None
 
     def __init__(self, cmd, env=None, cwd=None, stdout=None, timeout=None):
         self.cmd, self.env, self.cwd, self.stdout, self.timeout = cmd, env, cwd, stdout, timeout
 
+    @staticmethod
+    def core_round_trip_ns() -> float:
+        if Timed.core_probe is None:
+            return float("nan")
+        try:
+            return float(sh([str(Timed.core_probe), "200000"]).strip())
+        except (OSError, ValueError, subprocess.CalledProcessError):
+            return float("nan")
+
     def run(self) -> dict:
         busy_before = wait_quiet(Timed.quiet_limit, Timed.quiet_wait) if Timed.quiet_wait > 0 else others_busy()
+        round_trip = Timed.core_round_trip_ns()
         load0 = os.getloadavg()
         ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         mb0 = cpu_busy_s()
@@ -194,7 +209,7 @@ class Timed:
         others = max(0.0, ((mb1 - mb0) - cpu) / wall) if wall > 0 else float("nan")
         return {"wall_s": wall, "cpu_s": cpu, "load_before": list(load0), "load_after": list(load1),
                 "others_cores_before": busy_before, "others_cores_during": others, "timed_out": timed_out,
-                "stdout": p.stdout, "stderr": p.stderr}
+                "core_round_trip_ns": round_trip, "stdout": p.stdout, "stderr": p.stderr}
 
 
 # ----------------------------------------------------------------------------
@@ -599,6 +614,10 @@ def main() -> int:
         log(f"cannot copy a working {gj_src}")
         return 1
     gj = work / "granjet"
+    probe = gj_src.parent / "bench" / "micro_core_to_core"
+    if probe.exists():
+        shutil.copy2(probe, work / "micro_core_to_core")
+        Timed.core_probe = work / "micro_core_to_core"
     gj_sha = hashlib.sha256(gj.read_bytes()).hexdigest()[:16]
     try:
         git_rev = sh(["git", "-C", str(REPO), "describe", "--always", "--dirty"]).strip()
@@ -705,7 +724,7 @@ def main() -> int:
         out = {"repeat": r, "full": full, "process_wall_s": res["wall_s"], "cpu_s": res["cpu_s"],
                "load_before": res["load_before"], "load_after": res["load_after"],
                "others_cores_before": res["others_cores_before"], "others_cores_during": res["others_cores_during"],
-               "loop_s": [lp["loop_s"] for lp in loops], "window_s": win_s, "window_ps": ps_w,
+               "core_round_trip_ns": res["core_round_trip_ns"], "loop_s": [lp["loop_s"] for lp in loops], "window_s": win_s, "window_ps": ps_w,
                "window_rate": ps_w / win_s, "window_cpu_s": win_cpu, "window_rate_per_cpu_s": ps_w / win_cpu, "atoms_at": at, "lost_atoms": lost,
                "ps_total_measured": lammps_ps(parsed, 0, last), "ps_to_window_end": lammps_ps(parsed, 0, steps_w1)}
         if full:
@@ -713,7 +732,8 @@ def main() -> int:
         log(f"  LAMMPS  {n} rank(s), repeat {r}: window {win_s:.2f} s = {ps_w / win_s:.3e} particle-steps/s; "
             f"process {res['wall_s']:.1f} s{' (to t = %g)' % t_max if full else ' (to t = %g)' % t_w1}; "
             f"atoms {at}; lost {lost}; load {res['load_before'][0]:.2f}, "
-            f"others {res['others_cores_before']:.2f}/{res['others_cores_during']:.2f} cores before/during")
+            f"others {res['others_cores_before']:.2f}/{res['others_cores_during']:.2f} cores before/during; "
+            f"core round trip {res['core_round_trip_ns']:.0f} ns")
         return out
 
     def run_granjet(n: int, r: int) -> dict:
@@ -733,6 +753,7 @@ def main() -> int:
                           "load_before": res["load_before"], "load_after": res["load_after"],
                           "others_cores_before": res["others_cores_before"],
                           "others_cores_during": res["others_cores_during"],
+                          "core_round_trip_ns": res["core_round_trip_ns"],
                           **parse_summary(res["stdout"])}
             files[label] = h5
         ps_w, at = granjet_ps(files["w1"], t_w0, t_w1)
@@ -754,7 +775,8 @@ def main() -> int:
                   f"{out['full'].get('summary_particle_steps_per_s', float('nan')):.3e} particle-steps/s)"
         log(f"  granjet {n} thread(s), repeat {r}: window {win:.2f} s = {ps_w / win:.3e} particle-steps/s; "
             f"time to solution {tts}; particles {at}; load {out['w0']['load_before'][0]:.2f}, others during "
-            f"{'/'.join('%.2f' % out[k]['others_cores_during'] for k in ('w0', 'w1', 'full') if k in out)} cores")
+            f"{'/'.join('%.2f' % out[k]['others_cores_during'] for k in ('w0', 'w1', 'full') if k in out)} cores; "
+            f"core round trip {'/'.join('%.0f' % out[k]['core_round_trip_ns'] for k in ('w0', 'w1', 'full') if k in out)} ns")
         return out
 
     def run_liggghts(n: int, r: int) -> dict:
@@ -888,7 +910,9 @@ def main() -> int:
                                                                 for x in G]),
              "others_cores_during_median": median([x["others_cores_during"] for x in L]
                                                   + [x[k]["others_cores_during"] for x in G for k in ("w0", "w1", "full") if k in x]),
-             "load_median": median([x["load_before"][0] for x in L] + [x["w0"]["load_before"][0] for x in G])}
+             "load_median": median([x["load_before"][0] for x in L] + [x["w0"]["load_before"][0] for x in G]),
+             "core_round_trip_ns_median": median([x[k]["core_round_trip_ns"] for x in G for k in ("w0", "w1", "full")
+                                                  if k in x])}
         s["window_rate_ratio_granjet_over_lammps"] = s["granjet_window_rate"] / s["lammps_window_rate"]
         s["time_to_solution_ratio_lammps_over_granjet"] = s["lammps_time_to_solution_s"] / s["granjet_time_to_solution_s"]
         # The performance issue's (a) is against LAMMPS's best repeat. And the ratios of each interleaved
@@ -928,6 +952,10 @@ def main() -> int:
         log(f"{'':>5} | CPU-time | window particle-steps per CPU-second (less sensitive to other load): "
             f"LAMMPS {s['lammps_window_rate_per_cpu_s']:.3e}, granjet {s['granjet_window_rate_per_cpu_s']:.3e}, "
             f"ratio {s['granjet_window_rate_per_cpu_s'] / s['lammps_window_rate_per_cpu_s']:.2f}")
+        if not math.isnan(s["core_round_trip_ns_median"]):
+            log(f"{'':>5} | cores    | a cache line's round trip between the cores before granjet's runs: median "
+                f"{s['core_round_trip_ns_median']:.0f} ns (build/bench/micro_core_to_core; ~90 ns and ~400 ns "
+                "were this host's two phases, perf/STEP.md)")
         if extrap and not g_extrap:
             log(f"{'':>5} | check    | granjet's own time to solution extrapolated the same way: "
                 f"{s['granjet_extrapolated_time_to_solution_s']:.1f} s (measured {s['granjet_time_to_solution_s']:.1f} s)")
