@@ -466,22 +466,25 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   auto damaged = [&](const std::string& what) {
     return BadInput("checkpoint " + path + " is damaged (" + what + "); use --overwrite to start afresh");
   };
-  if (ps.n_wall != walls) throw damaged("n_wall " + std::to_string(ps.n_wall) + ", the target has " + std::to_string(walls));
+  auto entries = [&](const std::string& name, std::size_t n) {
+    return damaged(name + " has " + std::to_string(n) + " entries, not " + std::to_string(ids.size()));
+  };
+  if (ps.n_wall != walls)
+    throw damaged("n_wall " + std::to_string(ps.n_wall) + ", the target has " + std::to_string(walls));
   if (ps.n_wall + ps.n_rigid + ps.n_parked > ids.size())
     throw damaged("n_wall + n_rigid + n_parked = " + std::to_string(ps.n_wall + ps.n_rigid + ps.n_parked) + " > " +
                   std::to_string(ids.size()) + " particles");
   ps.resize(ids.size());
   for (std::size_t s = 0; s < ids.size(); ++s) ps.id[s] = std::uint32_t(ids[s]);
   const auto alive = pg.read_int("alive");
-  if (alive.size() != ids.size()) throw damaged("particles/alive has " + std::to_string(alive.size()) + " entries, not " + std::to_string(ids.size()));
+  if (alive.size() != ids.size()) throw entries("particles/alive", alive.size());
   for (std::size_t s = 0; s < ids.size(); ++s) ps.alive[s] = std::uint8_t(alive[s]);
   std::size_t k = 0;
   const auto& names = ParticleStore::double_field_names();
   ps.for_each_double_field([&](StaggeredArray& a) {
     const std::string name = names[k++];
     const auto v = pg.read_double(name);
-    if (v.size() != ids.size())
-      throw damaged("particles/" + name + " has " + std::to_string(v.size()) + " entries, not " + std::to_string(ids.size()));
+    if (v.size() != ids.size()) throw entries("particles/" + name, v.size());
     std::copy(v.begin(), v.end(), a.data());
   });
   auto& pl = sim.pairs_mut();
@@ -495,7 +498,8 @@ void read_checkpoint(const std::string& path, Simulation& sim, Accumulators& acc
   const auto live = pr.read_int("live"), touch = pr.read_int("touch");
   const std::size_t np = pl.i.size();
   for (const std::size_t n : {pl.j.size(), pl.dtx.size(), pl.dty.size(), pl.dtz.size(), live.size(), touch.size()})
-    if (n != np) throw damaged("the pair arrays differ in length (" + std::to_string(n) + " against " + std::to_string(np) + ")");
+    if (n != np)
+      throw damaged("the pair arrays differ in length (" + std::to_string(n) + " against " + std::to_string(np) + ")");
   for (std::size_t p = 0; p < np; ++p)
     if (std::max(pl.i[p], pl.j[p]) >= ps.n_simulated() || pl.i[p] == pl.j[p])
       throw damaged("pair " + std::to_string(p) + " joins slots " + std::to_string(pl.i[p]) + " and " +

@@ -537,7 +537,8 @@ void Simulation::fill_mirrors(std::size_t begin, std::size_t end) {
   for (double* a : fields)
     for (std::size_t k = begin; k < end; ++k) a[base + k] = a[mirror_slot_[k]];
   double* xyz4 = xyz4_.data();
-  for (std::size_t k = begin; k < end; ++k) std::memcpy(xyz4 + 4 * (base + k), xyz4 + 4 * mirror_slot_[k], 4 * sizeof(double));
+  for (std::size_t k = begin; k < end; ++k)
+    std::memcpy(xyz4 + 4 * (base + k), xyz4 + 4 * std::size_t(mirror_slot_[k]), 4 * sizeof(double));
 }
 
 // The rebuild decision of the end of a step, from the state alone (after a
@@ -1155,7 +1156,8 @@ void Simulation::first_step_history(std::size_t begin, std::size_t end, const Sl
 void Simulation::remove_grains() {
   leaving_.clear();
   for (const auto& sc : scratch_) leaving_.insert(leaving_.end(), sc.leaving_slots.begin(), sc.leaving_slots.end());
-  std::sort(leaving_.begin(), leaving_.end(), [this](std::uint32_t a, std::uint32_t b) { return ps_.id[a] < ps_.id[b]; });
+  std::sort(leaving_.begin(), leaving_.end(),
+            [this](std::uint32_t a, std::uint32_t b) { return ps_.id[a] < ps_.id[b]; });
   const double *x = ps_.x.data(), *y = ps_.y.data(), *z = ps_.z.data();
   const double t = derived_.t_start + double(step_ + 1) * derived_.contact.dt;
   for (const std::uint32_t s : leaving_) {

@@ -46,7 +46,8 @@ int main(int argc, char** argv) {
   for (int t = 0; t < 2; ++t) {
     std::vector<char> taken(kSlots, 0);
     while (far[t].size() < F) {
-      const unsigned s = unsigned(t == 0 ? kCut + std::size_t(std::rand()) % (kSlots - kCut) : std::size_t(std::rand()) % kCut);
+      const std::size_t r = std::size_t(std::rand());
+      const unsigned s = unsigned(t == 0 ? kCut + r % (kSlots - kCut) : r % kCut);
       if (!taken[s]) taken[s] = 1, far[t].push_back(s);
     }
     std::sort(far[t].begin(), far[t].end());
