@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 
+#include <immintrin.h>
 #include <omp.h>
 
 #include "engine/errors.hpp"
@@ -24,6 +25,36 @@ inline std::uint64_t mix(std::uint64_t k) {
   k *= 0xff51afd7ed558ccdULL;
   k ^= k >> 33;
   return k;
+}
+
+// Ascending order of a slot's incidence keys (distinct: the partner's id is
+// in the high half). Most slots have 2-8 entries. Insertion sort's inner
+// loop, whose length is data-dependent, was ~60% of the incidence build
+// (perf annotate); up to 8 keys, AVX-512 places each key at its rank (how
+// many keys are smaller) without a branch on the data. The same order.
+inline void sort_small(std::uint64_t* b, std::uint64_t* e) {
+  const std::size_t k = std::size_t(e - b);
+#if defined(__AVX512F__)
+  if (k >= 2 && k <= 8) {
+    const __mmask8 m = __mmask8((1u << k) - 1);
+    const __m512i all = _mm512_maskz_loadu_epi64(m, b);
+    alignas(64) std::uint64_t key[8], out[8];
+    _mm512_store_si512(key, all);
+    for (std::size_t l = 0; l < k; ++l)
+      out[__builtin_popcount(unsigned(_mm512_mask_cmplt_epu64_mask(m, all, _mm512_set1_epi64(std::int64_t(key[l])))))] = key[l];
+    std::copy(out, out + k, b);
+    return;
+  }
+#endif
+  for (std::uint64_t* a = b + 1; a < e; ++a) {  // insertion sort
+    const std::uint64_t v = *a;
+    std::uint64_t* c = a;
+    while (c > b && c[-1] > v) {
+      *c = c[-1];
+      --c;
+    }
+    *c = v;
+  }
 }
 
 std::size_t table_size_for(std::size_t n) {
@@ -625,15 +656,7 @@ void Neighbours::build_incidences(const ParticleStore& ps, PairList& pl, int thr
       std::uint64_t* b = inc_keys_.data() + pl.inc_start[s];
       std::uint64_t* e = inc_keys_.data() + pl.inc_start[s + 1];
       std::fill(pl.inc_slot.begin() + pl.inc_start[s], pl.inc_slot.begin() + pl.inc_start[s + 1], std::uint32_t(s));
-      for (std::uint64_t* a = b + 1; a < e; ++a) {  // insertion sort: a handful of entries
-        const std::uint64_t v = *a;
-        std::uint64_t* c = a;
-        while (c > b && c[-1] > v) {
-          *c = c[-1];
-          --c;
-        }
-        *c = v;
-      }
+      sort_small(b, e);
     }
     for (std::size_t e = pl.inc_start[s0]; e < pl.inc_start[s1]; ++e) {
       const std::uint32_t v = std::uint32_t(inc_keys_[e]);
