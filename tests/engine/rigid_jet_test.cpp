@@ -371,3 +371,60 @@ TEST(RigidJet, InterruptedRunResumesToTheSameDatasets) {
 }
 
 }  // namespace granjet
+
+namespace granjet {
+namespace {
+
+// A run resumed between a rebuild that parked two converging grains and the
+// rebuild their straight paths need (park_deadline, ahead of any skin
+// rebuild here) takes that rebuild at the same step: without it the pair
+// would have no list entry when they touch. Grains 0 and 1 close at 0.06 u0
+// from 1.25 d apart (contact at step ~2,084); grain 2 leaves the domain
+// fast, so that a rebuild parks them early, after which only the deadline
+// comes before their contact.
+TEST(RigidJet, ResumedRunKeepsTheRebuildParkedGrainsNeed) {
+  char tmpl[] = "/tmp/granjet_deadline_XXXXXX";
+  const fs::path dir = mkdtemp(tmpl);
+  const std::string initial = (dir / "three.h5").string();
+  {
+    auto f = h5::File::create(initial);
+    auto g = f.group("final");
+    g.write("id", std::vector<std::int64_t>{0, 1, 2}, "1", "grain id");
+    g.write("type", std::vector<std::int64_t>{0, 0, 0}, "1", "0: grain");
+    g.write("x", std::vector<double>{18.0, -0.625, 0.0, 18.0, 0.625, 0.0, 0.0, 19.7, 0.0}, "d", "position", {3, 3});
+    g.write("v", std::vector<double>{0.02, 0.03, 0.0, 0.02, -0.03, 0.0, 0.0, 1.0, 0.0}, "u0", "velocity", {3, 3});
+    g.write("w", std::vector<double>(9, 0.0), "u0/d", "spin", {3, 3});
+    g.attr("t", 0.0);
+  }
+  const std::string run =
+      "run --preset rheology --set target.diameter=0 --set domain.r_out=20 --set domain.z_min=-1000 "
+      "--set analysis.e_eff=0.6 --set run.steps=4000 --set run.rigid_jet=true --set output.snapshot_every=0 "
+      "--threads 1 --quiet --initial " + initial + " ";
+  const auto ref = (dir / "ref.h5").string(), out = (dir / "resumed.h5").string();
+  ASSERT_EQ(run_granjet(run + "--set output.checkpoint_every=0 --output " + ref), 0);
+  const std::string args = run + "--output " + out;
+  const int st = std::system(("GRANJET_INTERRUPT_AT_STEP=1000 " + std::string(GRANJET_BINARY) + " " + args +
+                              " >/dev/null 2>&1").c_str());
+  ASSERT_EQ(WEXITSTATUS(st), 130);
+  {
+    const auto state = h5::File::open_read(out + ".ckpt").open_group("state");
+    EXPECT_EQ(state.attr_int("n_parked"), 2) << "grains 0 and 1 parked";
+    EXPECT_GT(state.attr_int("park_deadline"), 2000) << "their rebuild ahead";
+    EXPECT_LT(state.attr_int("park_deadline"), 2100);
+  }
+  ASSERT_EQ(run_granjet(args), 0);
+  auto fa = h5::File::open_read(ref), fb = h5::File::open_read(out);
+  const auto contacts = fa.read_double("timeseries/contacts");
+  EXPECT_GT(*std::max_element(contacts.begin(), contacts.end()), 0.0) << "0 and 1 collide";
+  for (const char* n : {"final/x", "final/v", "final/w", "timeseries/contacts"}) {
+    const auto a = fa.read_double(n), b = fb.read_double(n);
+    ASSERT_EQ(a.size(), b.size()) << n;
+    std::size_t diff = 0;
+    for (std::size_t k = 0; k < a.size(); ++k) diff += !same_bits(a[k], b[k]);
+    EXPECT_EQ(diff, 0u) << n;
+  }
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace granjet
