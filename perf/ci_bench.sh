@@ -15,6 +15,11 @@ trap 'rm -rf "$tmp"' EXIT
 "$b/bm_contact" --benchmark_filter='/1024$' --benchmark_min_time=0.1 --benchmark_format=json >"$tmp/contact.json"
 "$b/bm_ab2" --benchmark_filter='/5000$|Drift' --benchmark_min_time=0.1 --benchmark_format=json >"$tmp/ab2.json"
 "$b/bm_step" --benchmark_filter='rigid_jet:1' --benchmark_min_time=0.3 --benchmark_format=json >"$tmp/step.json"
-# One JSON document: {"contact": ..., "ab2": ..., "step": ...}
+# A cache line's round trip between two threads (ns): on a shared VM the host
+# moves the two vCPUs near each other (~90 ns) or apart (~400 ns), and the
+# 2-thread step's figure follows it (perf/STEP.md, fifteenth session).
+round_trip=null
+[ -x "$b/micro_core_to_core" ] && round_trip="$("$b/micro_core_to_core")"
+# One JSON document: {"contact": ..., "ab2": ..., "step": ..., "core_round_trip_ns": ...}
 printf '{"contact": '; cat "$tmp/contact.json"; printf ', "ab2": '; cat "$tmp/ab2.json"
-printf ', "step": '; cat "$tmp/step.json"; printf '}\n'
+printf ', "step": '; cat "$tmp/step.json"; printf ', "core_round_trip_ns": %s}\n' "$round_trip"
