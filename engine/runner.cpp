@@ -261,7 +261,7 @@ void write_ejecta(h5::Node g, const std::vector<Removal>& removals, int psi_bins
   g.attr("removed", st.n);
   auto r = g.group("removed");
   const hsize_t n = removals.size();
-  r.write("t", t, "d/u0", "time of removal");
+  r.write("t", t, "d/u0", "time of removal (rows by time, by grain id within a step)");
   r.write("id", id, "1", "grain id");
   r.write("x", x, "d", "position at removal (N x 3)", {n, 3});
   r.write("v", v, "u0", "velocity at removal (N x 3)", {n, 3});
