@@ -93,7 +93,7 @@ void BM_Step(benchmark::State& state) {
   set_threads(state);
   double particles = 0;
   for (auto _ : state) {
-    particles += double(s.sim->grains_in_run()) + double(s.sim->particles().n_wall);
+    particles += double(s.sim->grains_in_run()) + double(s.sim->wall_particles());
     s.sim->step();
   }
   state.counters["particle_steps_per_s"] = benchmark::Counter(particles, benchmark::Counter::kIsRate);

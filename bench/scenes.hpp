@@ -43,7 +43,7 @@ inline const Simulation& impact_state() {
 
 /// Particles counted by a particle-step: grains in the run and wall particles.
 inline double particles(const Simulation& sim) {
-  return double(sim.grains_in_run()) + double(sim.particles().n_wall);
+  return double(sim.grains_in_run()) + double(sim.wall_particles());
 }
 
 /// A wide, dense jet of `grains` grains (phi~ = 0.9, no target, nothing

@@ -819,7 +819,7 @@ RunResult run_simulation(const RunRequest& req, std::ostream& out, std::ostream&
     acc.last_fz = fz;
     acc.sum_fz += fz;
     ++acc.fz_steps;
-    acc.particle_steps += double(grains_before) + double(sim.particles().n_wall);
+    acc.particle_steps += double(grains_before) + double(sim.wall_particles());
   };
 
   std::signal(SIGINT, on_signal);

@@ -177,6 +177,8 @@ void Simulation::restore_counters(std::int64_t step, bool first_step, std::int64
   step_ = step;
   first_step_ = first_step;
   grains_alive_ = grains_alive;
+  parked_behind_ = 0;  // the checkpoint's positions are its step's
+  parked_skip_until_ = kNoParkedSkip;
   rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = force_history_valid_ = false;
 }
 
@@ -197,6 +199,8 @@ void Simulation::rebuild_incidences() {
 }
 
 void Simulation::release_all_rigid() {
+  catch_up_parked();
+  parked_skip_until_ = kNoParkedSkip;
   ps_.n_rigid = 0;
   ps_.n_parked = 0;  // the parked slots are simulated ones again (before the tail's, which join them)
   // Due now, also for a decision taken again from the state (after a
@@ -352,7 +356,109 @@ std::array<double, 3> Simulation::drift_offset(std::int64_t step) const {
   return {drift_.u[0] * t, drift_.u[1] * t, drift_.u[2] * t};
 }
 
+namespace {
+// parked_window's margin (d) and its longest window (steps). After k free
+// steps a coordinate of magnitude below 64 d is off its straight path
+// p_ref + k delta by at most k 2^-53 64 d (one rounding per add): < 1e-8 d
+// for k < 2^20, and the checks' own arithmetic errs by ~1e-13 d.
+constexpr double kParkedWindowMargin = 1e-6;
+constexpr std::int64_t kParkedWindowMax = std::int64_t(1) << 20;
+}  // namespace
+
+// The window of the parked slots' deferred drift, at a rebuild (x_ref = x,
+// drift_.step = step_). For each parked slot, K_s: the steps k < K_s after
+// which none of its end-of-step checks can fire, each check taken against
+// its straight path p_ref + k delta (delta its free-flight increment) and
+// held kParkedWindowMargin inside its bound. The checks are
+// end_of_step_checks': the removal bounds (rho > R_out, z < z_min), the
+// rebuild criterion (|k delta - u k dt| > skin/2, u the ReferenceDrift) and
+// the rigid slack (|k (delta - delta_rigid z)| > slack; a negative slack
+// fires at once: a parked grain is never in the lattice state). The window
+// H is the K_s of about the 64th part of them that would end it first
+// (grains about to cross R_out, at any time a few): those, K_s < H, are
+// parked_near_ and take every step; the others wait until step_ + H - 1.
+// Returns H (0: no window).
+std::int64_t Simulation::parked_window() {
+  const std::size_t na = ps_.n_active(), c0 = na - ps_.n_parked;
+  const double dt = derived_.contact.dt, e = kParkedWindowMargin;
+  const double r_out = derived_.R_out - e, z_low = derived_.z_min + e, lim = 0.5 * nb_.skin() - e;
+  const bool rigid = ps_.n_rigid > 0;
+  const double d_rigid = kernels::ab2_drift_delta(-1.0, dt);
+  // The first k > 0 at which |k w| reaches b (b <= 0: at once).
+  auto linear = [](double b, double w2) { return b <= 0.0 ? 0.0 : w2 > 0.0 ? b / std::sqrt(w2) : HUGE_VAL; };
+  if (parked_k_.capacity() < ps_.size()) {  // a bound of the state's: later rebuilds allocate nothing
+    parked_k_.reserve(ps_.size()), parked_k_sorted_.reserve(ps_.size()), parked_near_.reserve(ps_.size());
+    parked_near_x_.reserve(3 * ps_.size());
+  }
+  parked_k_.clear();
+  for (std::size_t s = c0; s < na; ++s) {
+    if (!ps_.alive[s]) {
+      parked_k_.push_back(HUGE_VAL);  // no check reads a dead slot
+      continue;
+    }
+    const double x = ps_.x[s], y = ps_.y[s], z = ps_.z[s];
+    const double dx = kernels::ab2_drift_delta(ps_.vx[s], dt), dy = kernels::ab2_drift_delta(ps_.vy[s], dt),
+                 dz = kernels::ab2_drift_delta(ps_.vz[s], dt);
+    // |rho + k delta_rho| reaches r_out: the positive root of a k^2 + b k + c
+    // (c < 0: the roots have opposite signs), without cancellation.
+    const double a = dx * dx + dy * dy, b = 2.0 * (x * dx + y * dy), c = x * x + y * y - r_out * r_out;
+    const double q = -0.5 * (b + std::copysign(std::sqrt(b * b - 4.0 * a * c), b));
+    double k = c >= 0.0 ? 0.0 : a > 0.0 ? std::max(q / a, c / q) : HUGE_VAL;
+    if (!(z > z_low))
+      k = 0.0;
+    else if (dz < 0.0)
+      k = std::min(k, (z - z_low) / -dz);
+    const double wx = dx - drift_.u[0] * dt, wy = dy - drift_.u[1] * dt, wz = dz - drift_.u[2] * dt;
+    k = std::min(k, linear(lim, wx * wx + wy * wy + wz * wz));
+    if (rigid) {
+      const double slack = ps_.rigid_slack[s], qz = dz - d_rigid;
+      k = slack < 0.0 ? 0.0 : std::min(k, linear(slack - e, dx * dx + dy * dy + qz * qz));
+    }
+    parked_k_.push_back(std::isnan(k) ? 0.0 : std::min(k, double(kParkedWindowMax)));
+  }
+  parked_k_sorted_.assign(parked_k_.begin(), parked_k_.end());
+  const std::size_t m = parked_k_sorted_.size() / 64;
+  std::nth_element(parked_k_sorted_.begin(), parked_k_sorted_.begin() + std::ptrdiff_t(m), parked_k_sorted_.end());
+  const double h = std::floor(std::min(parked_k_sorted_[m], double(kParkedWindowMax)));
+  parked_near_.clear();
+  for (std::size_t s = c0; s < na; ++s)
+    if (parked_k_[s - c0] < h) parked_near_.push_back(std::uint32_t(s));
+  return std::int64_t(h);
+}
+
+void Simulation::catch_up_parked() const {
+  if (parked_behind_ == 0) return;
+  auto& ps = const_cast<ParticleStore&>(ps_);  // logically const: see parked_behind_
+  const std::size_t na = ps.n_active(), c0 = na - ps.n_parked;
+  // The near slots took every step: all slots advanced, then theirs put back.
+  auto& kept = parked_near_x_;
+  kept.clear();
+  for (const std::uint32_t s : parked_near_) kept.insert(kept.end(), {ps.x[s], ps.y[s], ps.z[s]});
+  kernels::Ab2Slots fields{};
+  fields.x = ps.x.data(), fields.y = ps.y.data(), fields.z = ps.z.data();
+  fields.vx = ps.vx.data(), fields.vy = ps.vy.data(), fields.vz = ps.vz.data();
+  const double dt = derived_.contact.dt;
+  switch (kernel_) {
+#if defined(__AVX512F__)
+    case KernelPath::Avx512: kernels::ab2_free_slots_n<xsimd::batch<double, xsimd::avx512f>>(fields, dt, c0, na, parked_behind_); break;
+#endif
+#if defined(__AVX2__)
+    case KernelPath::Avx2: kernels::ab2_free_slots_n<xsimd::batch<double, xsimd::avx2>>(fields, dt, c0, na, parked_behind_); break;
+#endif
+    default: kernels::ab2_free_slots_n<double>(fields, dt, c0, na, parked_behind_);
+  }
+  for (std::size_t k = 0; k < parked_near_.size(); ++k) {
+    const std::uint32_t s = parked_near_[k];
+    ps.x[s] = kept[3 * k], ps.y[s] = kept[3 * k + 1], ps.z[s] = kept[3 * k + 2];
+  }
+  auto& xyz4 = const_cast<kernels::AlignedVector<double>&>(xyz4_);
+  if (xyz4.size() >= 4 * na)
+    for (std::size_t s = c0; s < na; ++s) kernels::store_xyz4(xyz4.data() + 4 * s, ps.x[s], ps.y[s], ps.z[s]);
+  parked_behind_ = 0;
+}
+
 void Simulation::rebuild() {
+  catch_up_parked();
   // As many threads as a step takes (the release adds active slots).
   if (rigid_jet_ && ps_.n_rigid > 0) release_rigid(step_threads());
   const int T = step_threads();
@@ -367,6 +473,8 @@ void Simulation::rebuild() {
   set_reference_drift(T);
   set_rigid_slack(T);
   refresh_xyz4(T);
+  parked_skip_until_ = ps_.n_parked > 0 && deferred_drift_ ? step_ + parked_window() - 1 : kNoParkedSkip;
+  if (parked_skip_until_ <= step_) parked_near_.clear();  // no window: the parked slots take every step
   ++pairs_epoch_;
   rebuild_pending_ = false;
   split_threads_ = 0;  // plan the thread ranges again for the new lists
@@ -544,6 +652,7 @@ void Simulation::fill_mirrors(std::size_t begin, std::size_t end) {
 // The rebuild decision of the end of a step, from the state alone (after a
 // restore or a mutation); the step computes the same inside its AB2 pass.
 bool Simulation::rebuild_due_serial() const {
+  catch_up_parked();
   const std::size_t na = ps_.n_active();
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();
   const bool rigid = ps_.n_rigid > 0;
@@ -637,6 +746,10 @@ void Simulation::run_step() {
   if (split_threads_ != T || split_slots_.back() != ps_.n_simulated() || split_pairs_.back() != pl_.size() ||
       mirror_epoch_ != pairs_epoch_)
     plan_splits(T);
+  // Within the window the parked slots wait (parked_skip_until_); past it
+  // they catch up and take every step again.
+  const bool skip_parked = step_ < parked_skip_until_ && ps_.n_parked > 0;
+  if (!skip_parked) catch_up_parked();
   if (!xyz4_valid_) refresh_xyz4();
   if (!mirrors_valid_) fill_mirrors(0, mirror_slot_.size());
   if (!force_history_valid_ || force_history_.size() != ps_.n_active()) {
@@ -694,7 +807,7 @@ void Simulation::run_step() {
         }
       }
       if (nt > 1) step_barrier_.wait(unsigned(nt));
-      if (!failure) integrate<B>(sc, sb, se, dz_rigid, store_forces(sb)), integrate_parked<B>(sc, pb, pe, dz_rigid);
+      if (!failure) integrate<B>(sc, sb, se, dz_rigid, store_forces(sb)), integrate_parked<B>(sc, pb, pe, dz_rigid, skip_parked);
       if (mirrored && !failure) fill_mirrors(mirror_begin_[t], mirror_begin_[t + 1]);
     } else {
       // Gather and AB2 chunk by chunk, the forces in a buffer that stays in
@@ -708,7 +821,7 @@ void Simulation::run_step() {
         gather<B>(cb, ce, nt, f);
         integrate<B>(sc, cb, ce, dz_rigid, f);
       }
-      integrate_parked<B>(sc, pb, pe, dz_rigid);
+      integrate_parked<B>(sc, pb, pe, dz_rigid, skip_parked);
       // This thread's slots that the others read, for the next step (its
       // AB2 pass and checks have written them).
       if (mirrored) fill_mirrors(mirror_begin_[t], mirror_begin_[t + 1]);
@@ -736,6 +849,7 @@ void Simulation::run_step() {
   // Without the planned team no thread refreshed its mirrors.
   mirrors_valid_ = mirror_slot_.empty() || (threads_in_step_ == std::size_t(T) && !failure);
   if (failure) std::rethrow_exception(failure);
+  if (skip_parked) ++parked_behind_, ++parked_steps_deferred_;
   if (!observed) {
     suspect_ = false;
     collect_touching(threads_in_step_);
@@ -1073,20 +1187,30 @@ void Simulation::integrate(ThreadScratch& sc, std::size_t begin, std::size_t end
 
 // The parked slots [begin, end) (park_candidates): force-free by construction,
 // so AB2 is the free-flight increment alone; then the same checks.
+// Within the window of the deferred drift (parked_window) only the near
+// ones, one by one (the scalar path: the same bits).
 template <class B>
-void Simulation::integrate_parked(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid) {
+void Simulation::integrate_parked(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid,
+                                  bool near_only) {
   if (begin >= end) return;
   kernels::Ab2Slots fields{};
   fields.x = ps_.x.data(), fields.y = ps_.y.data(), fields.z = ps_.z.data();
   fields.vx = ps_.vx.data(), fields.vy = ps_.vy.data(), fields.vz = ps_.vz.data();
+  if (near_only) {
+    for (const std::uint32_t s : parked_near_) kernels::ab2_free_slots<double>(fields, derived_.contact.dt, s, s + 1);
+    end_of_step_checks<B>(sc, 0, parked_near_.size(), dz_rigid, parked_near_.data());
+    return;
+  }
   kernels::ab2_free_slots<B>(fields, derived_.contact.dt, begin, end);
   end_of_step_checks<B>(sc, begin, end, dz_rigid);
 }
 
-// The checks the end of the step needs, on the new positions of [begin, end):
-// grains leaving the domain (SPEC §7) and whether a rebuild is due.
+// The checks the end of the step needs, on the new positions of [begin, end)
+// (or of the slots list[begin..end), one by one): grains leaving the domain
+// (SPEC §7) and whether a rebuild is due.
 template <class B>
-void Simulation::end_of_step_checks(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid) {
+void Simulation::end_of_step_checks(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid,
+                                    const std::uint32_t* list) {
   const double r2_out = derived_.R_out * derived_.R_out, z_min = derived_.z_min;
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();
   const auto c = drift_offset(step_ + 1);  // the positions AB2 just wrote are those of step_ + 1
@@ -1130,6 +1254,8 @@ void Simulation::end_of_step_checks(ThreadScratch& sc, std::size_t begin, std::s
     moved = moved || (mv & keep) != 0;
   };
   std::size_t s = begin;
+  if (list)
+    for (; s < end; ++s) check(0.0, list[s]);
   if constexpr (!std::is_same_v<B, double>)
     for (; s + B::size <= end; s += B::size) check(B(0.0), s);
   for (; s < end; ++s) check(0.0, s);

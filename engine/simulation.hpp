@@ -67,7 +67,13 @@ class Simulation {
   std::int64_t global_step() const { return step0_ + step_; }  // steps since t = 0
   std::int64_t grains_in_run() const { return grains_alive_; }
   std::int64_t grains_total() const { return grains_total_; }
-  const ParticleStore& particles() const { return ps_; }
+  /// The particles as of this step (the parked slots' deferred drift is
+  /// applied first: catch_up_parked).
+  const ParticleStore& particles() const {
+    catch_up_parked();
+    return ps_;
+  }
+  std::int64_t wall_particles() const { return std::int64_t(ps_.n_wall); }
   const PairList& pairs() const { return pl_; }
   const TargetLayout& target() const { return target_; }
   const std::vector<Removal>& removals() const { return removals_; }
@@ -150,10 +156,17 @@ class Simulation {
   /// Tests: off, every grain slot takes the full AB2 update, also in free
   /// flight (kernels::ab2_grain_slots). The run must not change.
   void set_free_flight_ab2_for_tests(bool on) { free_flight_ab2_ = on; }
+  /// Tests: off, the parked slots take every step (no deferred drift,
+  /// parked_window). The run must not change.
+  void set_deferred_drift_for_tests(bool on) { deferred_drift_ = on; }
+  /// Steps the parked slots skipped so far (their deferred drift).
+  std::int64_t parked_steps_deferred() const { return parked_steps_deferred_; }
 
   // Mutable access for tests and checkpoints (invalidates the cached
   // rebuild decision: the next step recomputes it from the state).
   ParticleStore& particles_mut() {
+    catch_up_parked();
+    parked_skip_until_ = kNoParkedSkip;  // the window assumed the rebuild's state
     rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = force_history_valid_ = false;
     return ps_;
   }
@@ -237,12 +250,17 @@ class Simulation {
   template <class B> void gather(std::size_t begin, std::size_t end, std::size_t nt, const SlotForces& f);
   template <class B>
   void integrate(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid, const SlotForces& f);
-  template <class B> void integrate_parked(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid);
-  template <class B> void end_of_step_checks(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid);
+  template <class B>
+  void integrate_parked(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid, bool near_only);
+  template <class B>
+  void end_of_step_checks(ThreadScratch& sc, std::size_t begin, std::size_t end, double dz_rigid,
+                          const std::uint32_t* list = nullptr);
   void first_step_history(std::size_t begin, std::size_t end, const SlotForces& f);
   template <class B> void wall_precheck(ThreadScratch& sc, std::size_t begin, std::size_t end) const;
   void remove_grains();
   void refresh_xyz4(int threads = 1);
+  std::int64_t parked_window();
+  void catch_up_parked() const;
 
   Config cfg_;
   Derived derived_;
@@ -317,6 +335,22 @@ class Simulation {
   double park_radius_ = 0;
   std::vector<std::uint8_t> park_;
   std::int64_t park_deadline_ = std::numeric_limits<std::int64_t>::max();  // step_index()
+  // The parked slots' deferred drift. A step with step_ < parked_skip_until_
+  // leaves them alone but for the few near ones: from the rebuild's state
+  // the others' checks cannot fire before (parked_window), and nothing else
+  // reads them during a step. They then lag parked_behind_ free-flight
+  // increments, which catch_up_parked applies (the same adds, in the same
+  // order) before anyone reads them: particles(), a rebuild, the end of the
+  // window. Mutable: a read through a const Simulation catches up what is
+  // logically already its state.
+  static constexpr std::int64_t kNoParkedSkip = std::numeric_limits<std::int64_t>::min();
+  std::int64_t parked_skip_until_ = kNoParkedSkip;
+  mutable std::int64_t parked_behind_ = 0;
+  std::int64_t parked_steps_deferred_ = 0;
+  bool deferred_drift_ = true;  // set_deferred_drift_for_tests
+  std::vector<std::uint32_t> parked_near_;  // the window's parked slots that take every step, ascending
+  std::vector<double> parked_k_, parked_k_sorted_;  // parked_window's scratch: each slot's K_s
+  mutable std::vector<double> parked_near_x_;  // catch_up_parked's scratch
   bool rebuild_pending_ = false;    // decided at the end of the previous step
   bool rebuild_known_ = false;      // false: decide from the state (after a restore or mutation)
   bool wall_fz_valid_ = false;      // the scratch lists hold this step's grain-wall forces

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <type_traits>
 
 #include "kernels/simd.hpp"
 
@@ -12,8 +13,11 @@ namespace granjet::kernels {
 
 /// q(n+1) = q(n) + [c1 r(n) - c0 r(n-1)], c1 = 3/2 dt, c0 = 1/2 dt: the one
 /// place the AB2 arithmetic lives (also for a drift, where r(n) = r(n-1)).
+template <class T> inline T ab2_bracket(const T& r, const T& r_prev, double c1, double c0) {
+  return T(c1) * r - T(c0) * r_prev;
+}
 template <class T> inline T ab2_advance(const T& q, const T& r, const T& r_prev, double c1, double c0) {
-  return q + (T(c1) * r - T(c0) * r_prev);
+  return q + ab2_bracket<T>(r, r_prev, c1, c0);
 }
 
 /// q(n+1) = q(n) + dt [3/2 r(n) - 1/2 r(n-1)] for one component, where r is
@@ -67,7 +71,7 @@ inline void ab2_from_force(double* v, const double* f, double* a_prev, double in
 /// The rigid jet's z (SPEC §6: r = -u0). ~1 flop, 16 bytes per element.
 inline double ab2_drift_delta(double rate, double dt) {
   const double c1 = 1.5 * dt, c0 = 0.5 * dt;
-  return c1 * rate - c0 * rate;  // the bracket of ab2_advance
+  return ab2_bracket<double>(rate, rate, c1, c0);
 }
 template <class B = BatchD>
 inline void ab2_drift(double* q, double rate, double dt, std::size_t begin, std::size_t end) {
@@ -156,6 +160,41 @@ inline void ab2_free_slots(const Ab2Slots& fields, double dt, std::size_t begin,
     for (; i + B::size <= end; i += B::size) ab2_free_slot<B>(a, i, c1, c0);
   }
   for (; i < end; ++i) ab2_free_slot<double>(a, i, c1, c0);
+}
+
+/// n steps of ab2_free_slots over [begin, end) at once: each batch's x, y, z
+/// stay in registers through the n adds of its increment (the bracket of
+/// ab2_advance, computed once: the same value), four batches at a time so
+/// that twelve add chains hide their latency. The same adds in the same
+/// order per slot, so the bits of n calls, without n passes over the arrays.
+template <class B = BatchD>
+inline void ab2_free_slots_n(const Ab2Slots& fields, double dt, std::size_t begin, std::size_t end, std::int64_t n) {
+  const Ab2Slots a = fields;
+  const double c1 = 1.5 * dt, c0 = 0.5 * dt;
+  double* const qs[3] = {a.x, a.y, a.z};
+  const double* const rs[3] = {a.vx, a.vy, a.vz};
+  auto run = [&](auto lanes, std::size_t i, auto batches) {
+    using T = decltype(lanes);
+    constexpr std::size_t W = LanesOf<T>::value, NB = decltype(batches)::value;
+    T q[NB][3], d[NB][3];
+    for (std::size_t b = 0; b < NB; ++b)
+      for (int c = 0; c < 3; ++c) {
+        const T r = load<T>(rs[c] + i + b * W);
+        q[b][c] = load<T>(qs[c] + i + b * W), d[b][c] = ab2_bracket<T>(r, r, c1, c0);
+      }
+    for (std::int64_t k = 0; k < n; ++k)
+      for (std::size_t b = 0; b < NB; ++b)
+        for (int c = 0; c < 3; ++c) q[b][c] = q[b][c] + d[b][c];
+    for (std::size_t b = 0; b < NB; ++b)
+      for (int c = 0; c < 3; ++c) store<T>(qs[c] + i + b * W, q[b][c]);
+  };
+  using One = std::integral_constant<std::size_t, 1>;
+  std::size_t i = begin;
+  if constexpr (!std::is_same_v<B, double>) {
+    for (; i + 4 * B::size <= end; i += 4 * B::size) run(B(0.0), i, std::integral_constant<std::size_t, 4>{});
+    for (; i + B::size <= end; i += B::size) run(B(0.0), i, One{});
+  }
+  for (; i < end; ++i) run(0.0, i, One{});
 }
 
 /// ab2_slots with rotation over grain slots, each W-slot block whose force

@@ -107,6 +107,51 @@ TEST(RigidJet, DynamicsAreBitwiseThoseOfSimulatingEveryGrain) {
   EXPECT_GT(max_parked, 100) << "outgoing ejecta beyond " << rigid.park_radius();
 }
 
+// The parked slots' deferred drift (Simulation::parked_window): within the
+// window the far ones wait, and catch up before anyone reads them. Against
+// the same run with every parked slot stepped: the rebuilds at the same
+// steps (a window that misses the rebuild criterion of a parked grain, the
+// fastest ones against the reference drift, ends late), the removals at the
+// same steps with the same records (one that misses R_out), and the grains
+// bitwise the same whenever they are read, mid-window too (particles() and
+// the observer catch up; the near ones are not advanced twice).
+TEST(RigidJet, DeferredDriftOfParkedGrainsChangesNothing) {
+  scenes::ThreadCount one(1);
+  const Config c = small_jet(true, {"run.t_max=60"});
+  Simulation lazy(c, derive(c)), every(c, derive(c));
+  every.set_deferred_drift_for_tests(false);
+  std::int64_t observed = 0;
+  std::map<std::uint32_t, GrainState> seen_lazy, seen_every;
+  lazy.set_observer([&](const Simulation& s) { seen_lazy = by_id(s), ++observed; },
+                    [](std::int64_t step) { return step % 37 == 0; });
+  every.set_observer([&](const Simulation& s) { seen_every = by_id(s); }, [](std::int64_t step) { return step % 37 == 0; });
+  std::int64_t max_parked = 0, checks = 0;
+  while (!every.done()) {
+    lazy.step();
+    every.step();
+    ASSERT_EQ(lazy.neighbours().rebuilds(), every.neighbours().rebuilds()) << "t = " << every.time();
+    ASSERT_EQ(lazy.grains_in_run(), every.grains_in_run()) << "t = " << every.time();
+    ASSERT_EQ(lazy.parked_grains(), every.parked_grains()) << "t = " << every.time();
+    max_parked = std::max(max_parked, lazy.parked_grains());
+    if (lazy.step_index() % 37 == 1) {
+      ASSERT_EQ(seen_lazy.size(), seen_every.size());
+      std::size_t diff = 0;
+      for (const auto& [id, st] : seen_lazy)
+        for (int k = 0; k < 9; ++k) diff += !same_bits(st.xvw[std::size_t(k)], seen_every.at(id).xvw[std::size_t(k)]);
+      ASSERT_EQ(diff, 0u) << "what the observer read at t = " << every.time();
+    }
+    if (lazy.step_index() % 1001 == 0) expect_same_grains(lazy, every, "t = " + std::to_string(every.time())), ++checks;
+  }
+  expect_same_grains(lazy, every, "at the end");
+  EXPECT_EQ(removals(lazy), removals(every));
+  EXPECT_GT(every.removals().size(), 100u) << "grains crossed R_out";
+  EXPECT_GT(max_parked, 300);
+  EXPECT_GT(observed, 500);
+  EXPECT_EQ(every.parked_steps_deferred(), 0);
+  // Most of the parked grain-steps were deferred.
+  EXPECT_GT(lazy.parked_steps_deferred(), lazy.step_index() / 2);
+}
+
 // Far grains on paths that meet (Simulation::park_candidates, Neighbours::settle_parked): each pair must
 // be back in the simulation before it touches, whoever parked it, a pair
 // flying side by side stays parked, and a grain that had a force at the last
