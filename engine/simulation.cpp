@@ -177,7 +177,7 @@ void Simulation::restore_counters(std::int64_t step, bool first_step, std::int64
   step_ = step;
   first_step_ = first_step;
   grains_alive_ = grains_alive;
-  parked_behind_ = 0;  // the checkpoint's positions are its step's
+  parked_behind_ = rigid_behind_ = 0;  // the checkpoint's positions are its step's
   parked_skip_until_ = kNoParkedSkip;
   rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = force_history_valid_ = false;
 }
@@ -199,7 +199,7 @@ void Simulation::rebuild_incidences() {
 }
 
 void Simulation::release_all_rigid() {
-  catch_up_parked();
+  catch_up_deferred();
   parked_skip_until_ = kNoParkedSkip;
   ps_.n_rigid = 0;
   ps_.n_parked = 0;  // the parked slots are simulated ones again (before the tail's, which join them)
@@ -383,39 +383,47 @@ std::int64_t Simulation::parked_window() {
   const double dt = derived_.contact.dt, e = kParkedWindowMargin;
   const double r_out = derived_.R_out - e, z_low = derived_.z_min + e, lim = 0.5 * nb_.skin() - e;
   const bool rigid = ps_.n_rigid > 0;
-  const double d_rigid = kernels::ab2_drift_delta(-1.0, dt);
-  // The first k > 0 at which |k w| reaches b (b <= 0: at once).
-  auto linear = [](double b, double w2) { return b <= 0.0 ? 0.0 : w2 > 0.0 ? b / std::sqrt(w2) : HUGE_VAL; };
+  const double d_rigid = kernels::ab2_drift_delta(-1.0, dt), c1 = 1.5 * dt, c0dt = 0.5 * dt;
   if (parked_k_.capacity() < ps_.size()) {  // a bound of the state's: later rebuilds allocate nothing
     parked_k_.reserve(ps_.size()), parked_k_sorted_.reserve(ps_.size()), parked_near_.reserve(ps_.size());
     parked_near_x_.reserve(3 * ps_.size());
   }
-  parked_k_.clear();
-  for (std::size_t s = c0; s < na; ++s) {
-    if (!ps_.alive[s]) {
-      parked_k_.push_back(HUGE_VAL);  // no check reads a dead slot
-      continue;
-    }
-    const double x = ps_.x[s], y = ps_.y[s], z = ps_.z[s];
-    const double dx = kernels::ab2_drift_delta(ps_.vx[s], dt), dy = kernels::ab2_drift_delta(ps_.vy[s], dt),
-                 dz = kernels::ab2_drift_delta(ps_.vz[s], dt);
+  parked_k_.resize(na - c0);
+  // K_s of W slots from s on (in SIMD: ~1,800 slots at every rebuild).
+  auto window = [&](auto lanes, std::size_t s) {
+    using T = decltype(lanes);
+    using kernels::blend, kernels::load, kernels::sqrt_;
+    const T inf(HUGE_VAL), zero(0.0);
+    auto min = [](const T& a, const T& b) { return blend(a < b, a, b); };
+    // The first k > 0 at which |k w| reaches b (b <= 0: at once).
+    auto linear = [&](const T& b, const T& w2) { return blend(b <= zero, zero, blend(w2 > zero, b / sqrt_(w2), inf)); };
+    const T x = load<T>(ps_.x.data() + s), y = load<T>(ps_.y.data() + s), z = load<T>(ps_.z.data() + s);
+    auto delta = [&](const StaggeredArray& v) { const T r = load<T>(v.data() + s); return kernels::ab2_bracket<T>(r, r, c1, c0dt); };
+    const T dx = delta(ps_.vx), dy = delta(ps_.vy), dz = delta(ps_.vz);
     // |rho + k delta_rho| reaches r_out: the positive root of a k^2 + b k + c
     // (c < 0: the roots have opposite signs), without cancellation.
-    const double a = dx * dx + dy * dy, b = 2.0 * (x * dx + y * dy), c = x * x + y * y - r_out * r_out;
-    const double q = -0.5 * (b + std::copysign(std::sqrt(b * b - 4.0 * a * c), b));
-    double k = c >= 0.0 ? 0.0 : a > 0.0 ? std::max(q / a, c / q) : HUGE_VAL;
-    if (!(z > z_low))
-      k = 0.0;
-    else if (dz < 0.0)
-      k = std::min(k, (z - z_low) / -dz);
-    const double wx = dx - drift_.u[0] * dt, wy = dy - drift_.u[1] * dt, wz = dz - drift_.u[2] * dt;
-    k = std::min(k, linear(lim, wx * wx + wy * wy + wz * wz));
+    const T a = dx * dx + dy * dy, b = T(2.0) * (x * dx + y * dy), c = x * x + y * y - T(r_out * r_out);
+    const T root = sqrt_(b * b - T(4.0) * a * c);
+    const T q = T(-0.5) * (b + blend(b < zero, -root, root));
+    const T big = blend(q / a > c / q, q / a, c / q);
+    T k = blend(c >= zero, zero, blend(a > zero, big, inf));
+    k = blend(z > T(z_low), blend(dz < zero, min(k, (z - T(z_low)) / -dz), k), zero);
+    const T wx = dx - T(drift_.u[0] * dt), wy = dy - T(drift_.u[1] * dt), wz = dz - T(drift_.u[2] * dt);
+    k = min(k, linear(T(lim), wx * wx + wy * wy + wz * wz));
     if (rigid) {
-      const double slack = ps_.rigid_slack[s], qz = dz - d_rigid;
-      k = slack < 0.0 ? 0.0 : std::min(k, linear(slack - e, dx * dx + dy * dy + qz * qz));
+      const T slack = load<T>(ps_.rigid_slack.data() + s), qz = dz - T(d_rigid);
+      k = blend(slack < zero, zero, min(k, linear(slack - T(e), dx * dx + dy * dy + qz * qz)));
     }
-    parked_k_.push_back(std::isnan(k) ? 0.0 : std::min(k, double(kParkedWindowMax)));
-  }
+    // A non-finite state (the blow-up checks' business): no window.
+    const T probe = (x + y + z + dx + dy + dz) * zero;
+    kernels::store<T>(parked_k_.data() + (s - c0), blend(probe == zero, min(k, T(double(kParkedWindowMax))), zero));
+  };
+  std::size_t s = c0;
+  if constexpr (kernels::kSimdWidth > 1)
+    for (; s + kernels::kSimdWidth <= na; s += kernels::kSimdWidth) window(kernels::BatchD(0.0), s);
+  for (; s < na; ++s) window(0.0, s);
+  for (std::size_t t = c0; t < na; ++t)
+    if (!ps_.alive[t]) parked_k_[t - c0] = HUGE_VAL;  // no check reads a dead slot
   parked_k_sorted_.assign(parked_k_.begin(), parked_k_.end());
   const std::size_t m = parked_k_sorted_.size() / 64;
   std::nth_element(parked_k_sorted_.begin(), parked_k_sorted_.begin() + std::ptrdiff_t(m), parked_k_sorted_.end());
@@ -426,10 +434,18 @@ std::int64_t Simulation::parked_window() {
   return std::int64_t(h);
 }
 
-void Simulation::catch_up_parked() const {
-  if (parked_behind_ == 0) return;
+// The deferred drifts (parked_behind_, rigid_behind_), applied in registers
+// (kernels::ab2_drift_n: the same adds as the steps, so the same bits on
+// every kernel path).
+void Simulation::catch_up_deferred() const {
+  if (parked_behind_ == 0 && rigid_behind_ == 0) return;
   auto& ps = const_cast<ParticleStore&>(ps_);  // logically const: see parked_behind_
   const std::size_t na = ps.n_active(), c0 = na - ps.n_parked;
+  const double dt = derived_.contact.dt;
+  if (rigid_behind_ > 0 && na + 1 < ps.size())
+    kernels::ab2_drift_n(ps.z.data(), nullptr, -1.0, dt, na + 1, ps.size(), rigid_behind_);
+  rigid_behind_ = 0;
+  if (parked_behind_ == 0) return;
   // The near slots took every step: all slots advanced, then theirs put back.
   auto& kept = parked_near_x_;
   kept.clear();
@@ -437,16 +453,7 @@ void Simulation::catch_up_parked() const {
   kernels::Ab2Slots fields{};
   fields.x = ps.x.data(), fields.y = ps.y.data(), fields.z = ps.z.data();
   fields.vx = ps.vx.data(), fields.vy = ps.vy.data(), fields.vz = ps.vz.data();
-  const double dt = derived_.contact.dt;
-  switch (kernel_) {
-#if defined(__AVX512F__)
-    case KernelPath::Avx512: kernels::ab2_free_slots_n<xsimd::batch<double, xsimd::avx512f>>(fields, dt, c0, na, parked_behind_); break;
-#endif
-#if defined(__AVX2__)
-    case KernelPath::Avx2: kernels::ab2_free_slots_n<xsimd::batch<double, xsimd::avx2>>(fields, dt, c0, na, parked_behind_); break;
-#endif
-    default: kernels::ab2_free_slots_n<double>(fields, dt, c0, na, parked_behind_);
-  }
+  kernels::ab2_free_slots_n(fields, dt, c0, na, parked_behind_);
   for (std::size_t k = 0; k < parked_near_.size(); ++k) {
     const std::uint32_t s = parked_near_[k];
     ps.x[s] = kept[3 * k], ps.y[s] = kept[3 * k + 1], ps.z[s] = kept[3 * k + 2];
@@ -458,7 +465,7 @@ void Simulation::catch_up_parked() const {
 }
 
 void Simulation::rebuild() {
-  catch_up_parked();
+  catch_up_deferred();
   // As many threads as a step takes (the release adds active slots).
   if (rigid_jet_ && ps_.n_rigid > 0) release_rigid(step_threads());
   const int T = step_threads();
@@ -652,7 +659,7 @@ void Simulation::fill_mirrors(std::size_t begin, std::size_t end) {
 // The rebuild decision of the end of a step, from the state alone (after a
 // restore or a mutation); the step computes the same inside its AB2 pass.
 bool Simulation::rebuild_due_serial() const {
-  catch_up_parked();
+  catch_up_deferred();
   const std::size_t na = ps_.n_active();
   const double lim2 = 0.25 * nb_.skin() * nb_.skin();
   const bool rigid = ps_.n_rigid > 0;
@@ -749,7 +756,7 @@ void Simulation::run_step() {
   // Within the window the parked slots wait (parked_skip_until_); past it
   // they catch up and take every step again.
   const bool skip_parked = step_ < parked_skip_until_ && ps_.n_parked > 0;
-  if (!skip_parked) catch_up_parked();
+  if (!skip_parked && parked_behind_ > 0) catch_up_deferred();
   if (!xyz4_valid_) refresh_xyz4();
   if (!mirrors_valid_) fill_mirrors(0, mirror_slot_.size());
   if (!force_history_valid_ || force_history_.size() != ps_.n_active()) {
@@ -833,8 +840,9 @@ void Simulation::run_step() {
       ph.pairs += double(planned_split ? split_pairs_[t + 1] - split_pairs_[t] : np * (t + 1) / nt - np * t / nt);
       ph.touching += double(sc.touching.size()), ph.slots += double(se - sb), ++ph.steps;
     }
-    if (!failure && nr > 0)
-      kernels::ab2_drift<B>(ps_.z.data(), -1.0, derived_.contact.dt, na + nr * t / nt, na + nr * (t + 1) / nt);
+    // The rigid block's front drifts at every step (dz_rigid and the
+    // front's tests read it); the rest of the tail's drift is deferred.
+    if (!failure && nr > 0 && t == 0) kernels::ab2_drift<double>(ps_.z.data(), -1.0, derived_.contact.dt, na, na + 1);
   };
   if (T > 1 || omp_in_parallel()) {
 #pragma omp parallel num_threads(T)
@@ -850,6 +858,7 @@ void Simulation::run_step() {
   mirrors_valid_ = mirror_slot_.empty() || (threads_in_step_ == std::size_t(T) && !failure);
   if (failure) std::rethrow_exception(failure);
   if (skip_parked) ++parked_behind_, ++parked_steps_deferred_;
+  if (ps_.n_rigid > 1) ++rigid_behind_;
   if (!observed) {
     suspect_ = false;
     collect_touching(threads_in_step_);

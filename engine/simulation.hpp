@@ -68,9 +68,9 @@ class Simulation {
   std::int64_t grains_in_run() const { return grains_alive_; }
   std::int64_t grains_total() const { return grains_total_; }
   /// The particles as of this step (the parked slots' deferred drift is
-  /// applied first: catch_up_parked).
+  /// applied first: catch_up_deferred).
   const ParticleStore& particles() const {
-    catch_up_parked();
+    catch_up_deferred();
     return ps_;
   }
   std::int64_t wall_particles() const { return std::int64_t(ps_.n_wall); }
@@ -165,7 +165,7 @@ class Simulation {
   // Mutable access for tests and checkpoints (invalidates the cached
   // rebuild decision: the next step recomputes it from the state).
   ParticleStore& particles_mut() {
-    catch_up_parked();
+    catch_up_deferred();
     parked_skip_until_ = kNoParkedSkip;  // the window assumed the rebuild's state
     rebuild_known_ = xyz4_valid_ = wall_fz_valid_ = tail_r2_valid_ = force_history_valid_ = false;
     return ps_;
@@ -260,7 +260,7 @@ class Simulation {
   void remove_grains();
   void refresh_xyz4(int threads = 1);
   std::int64_t parked_window();
-  void catch_up_parked() const;
+  void catch_up_deferred() const;
 
   Config cfg_;
   Derived derived_;
@@ -339,18 +339,23 @@ class Simulation {
   // leaves them alone but for the few near ones: from the rebuild's state
   // the others' checks cannot fire before (parked_window), and nothing else
   // reads them during a step. They then lag parked_behind_ free-flight
-  // increments, which catch_up_parked applies (the same adds, in the same
+  // increments, which catch_up_deferred applies (the same adds, in the same
   // order) before anyone reads them: particles(), a rebuild, the end of the
   // window. Mutable: a read through a const Simulation catches up what is
   // logically already its state.
   static constexpr std::int64_t kNoParkedSkip = std::numeric_limits<std::int64_t>::min();
   std::int64_t parked_skip_until_ = kNoParkedSkip;
   mutable std::int64_t parked_behind_ = 0;
+  // The rigid tail's drift, deferred likewise: the front slot n_active()
+  // drifts at every step (the rigid slack's dz_rigid, rigid_front_near_floor
+  // and the analyser's layer test read it), the others lag rigid_behind_
+  // steps. Nothing reads them but a rebuild's release and particles().
+  mutable std::int64_t rigid_behind_ = 0;
   std::int64_t parked_steps_deferred_ = 0;
   bool deferred_drift_ = true;  // set_deferred_drift_for_tests
   std::vector<std::uint32_t> parked_near_;  // the window's parked slots that take every step, ascending
   std::vector<double> parked_k_, parked_k_sorted_;  // parked_window's scratch: each slot's K_s
-  mutable std::vector<double> parked_near_x_;  // catch_up_parked's scratch
+  mutable std::vector<double> parked_near_x_;  // catch_up_deferred's scratch
   bool rebuild_pending_ = false;    // decided at the end of the previous step
   bool rebuild_known_ = false;      // false: decide from the state (after a restore or mutation)
   bool wall_fz_valid_ = false;      // the scratch lists hold this step's grain-wall forces

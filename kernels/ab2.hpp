@@ -162,39 +162,43 @@ inline void ab2_free_slots(const Ab2Slots& fields, double dt, std::size_t begin,
   for (; i < end; ++i) ab2_free_slot<double>(a, i, c1, c0);
 }
 
-/// n steps of ab2_free_slots over [begin, end) at once: each batch's x, y, z
-/// stay in registers through the n adds of its increment (the bracket of
-/// ab2_advance, computed once: the same value), four batches at a time so
-/// that twelve add chains hide their latency. The same adds in the same
-/// order per slot, so the bits of n calls, without n passes over the arrays.
+/// q[i] + d[i] added n times over [begin, end), d the AB2 bracket of a
+/// constant rate (rate[i], or rate0 where rate is null): eight batches at a
+/// time in registers, so that eight add chains hide their latency. The same
+/// adds in the same order per element as n drift steps, so the same bits,
+/// without n passes over the array.
 template <class B = BatchD>
-inline void ab2_free_slots_n(const Ab2Slots& fields, double dt, std::size_t begin, std::size_t end, std::int64_t n) {
-  const Ab2Slots a = fields;
+inline void ab2_drift_n(double* q, const double* rate, double rate0, double dt, std::size_t begin, std::size_t end,
+                        std::int64_t n) {
   const double c1 = 1.5 * dt, c0 = 0.5 * dt;
-  double* const qs[3] = {a.x, a.y, a.z};
-  const double* const rs[3] = {a.vx, a.vy, a.vz};
   auto run = [&](auto lanes, std::size_t i, auto batches) {
     using T = decltype(lanes);
     constexpr std::size_t W = LanesOf<T>::value, NB = decltype(batches)::value;
-    T q[NB][3], d[NB][3];
-    for (std::size_t b = 0; b < NB; ++b)
-      for (int c = 0; c < 3; ++c) {
-        const T r = load<T>(rs[c] + i + b * W);
-        q[b][c] = load<T>(qs[c] + i + b * W), d[b][c] = ab2_bracket<T>(r, r, c1, c0);
-      }
+    T v[NB], d[NB];
+    for (std::size_t b = 0; b < NB; ++b) {
+      const T r = rate ? load<T>(rate + i + b * W) : T(rate0);
+      v[b] = load<T>(q + i + b * W), d[b] = ab2_bracket<T>(r, r, c1, c0);
+    }
     for (std::int64_t k = 0; k < n; ++k)
-      for (std::size_t b = 0; b < NB; ++b)
-        for (int c = 0; c < 3; ++c) q[b][c] = q[b][c] + d[b][c];
-    for (std::size_t b = 0; b < NB; ++b)
-      for (int c = 0; c < 3; ++c) store<T>(qs[c] + i + b * W, q[b][c]);
+      for (std::size_t b = 0; b < NB; ++b) v[b] = v[b] + d[b];
+    for (std::size_t b = 0; b < NB; ++b) store<T>(q + i + b * W, v[b]);
   };
   using One = std::integral_constant<std::size_t, 1>;
   std::size_t i = begin;
   if constexpr (!std::is_same_v<B, double>) {
-    for (; i + 4 * B::size <= end; i += 4 * B::size) run(B(0.0), i, std::integral_constant<std::size_t, 4>{});
+    for (; i + 8 * B::size <= end; i += 8 * B::size) run(B(0.0), i, std::integral_constant<std::size_t, 8>{});
     for (; i + B::size <= end; i += B::size) run(B(0.0), i, One{});
   }
   for (; i < end; ++i) run(0.0, i, One{});
+}
+
+/// n steps of ab2_free_slots over [begin, end) at once (ab2_drift_n on x, y
+/// and z at the slots' velocities): the bits of n calls.
+template <class B = BatchD>
+inline void ab2_free_slots_n(const Ab2Slots& a, double dt, std::size_t begin, std::size_t end, std::int64_t n) {
+  ab2_drift_n<B>(a.x, a.vx, 0.0, dt, begin, end, n);
+  ab2_drift_n<B>(a.y, a.vy, 0.0, dt, begin, end, n);
+  ab2_drift_n<B>(a.z, a.vz, 0.0, dt, begin, end, n);
 }
 
 /// ab2_slots with rotation over grain slots, each W-slot block whose force
