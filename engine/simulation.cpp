@@ -1234,7 +1234,9 @@ void Simulation::end_of_step_checks(ThreadScratch& sc, std::size_t begin, std::s
   bool moved = false;
   // W slots from s on: which leave (grains out of the domain, counted) and
   // whether any live one that stays has moved enough to make a rebuild due.
-  auto check = [&](auto lanes, std::size_t s) {
+  // Always inlined: with the near list's loop GCC 12 kept the SIMD instance
+  // out of line, a call per block.
+  auto check = [&](auto lanes, std::size_t s) __attribute__((always_inline)) {
     using T = decltype(lanes);
     constexpr std::size_t W = kernels::LanesOf<T>::value;
     constexpr unsigned full = (1u << W) - 1;
