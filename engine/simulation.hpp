@@ -67,8 +67,8 @@ class Simulation {
   std::int64_t global_step() const { return step0_ + step_; }  // steps since t = 0
   std::int64_t grains_in_run() const { return grains_alive_; }
   std::int64_t grains_total() const { return grains_total_; }
-  /// The particles as of this step (the parked slots' deferred drift is
-  /// applied first: catch_up_deferred).
+  /// The particles as of this step (the deferred drifts of the parked slots
+  /// and of the rigid tail are applied first: catch_up_deferred).
   const ParticleStore& particles() const {
     catch_up_deferred();
     return ps_;

@@ -148,7 +148,7 @@ TEST(RigidJet, DeferredDriftOfParkedGrainsChangesNothing) {
   EXPECT_GT(max_parked, 300);
   EXPECT_GT(observed, 500);
   EXPECT_EQ(every.parked_steps_deferred(), 0);
-  // Most of the parked grain-steps were deferred.
+  // Most steps left the far parked grains alone.
   EXPECT_GT(lazy.parked_steps_deferred(), lazy.step_index() / 2);
 }
 

@@ -168,6 +168,41 @@ TEST(Ab2, FreeFlightPathEqualsTheFullUpdateBitwise) {
   for_each_path([](auto lane, const char* name) { check_free_flight<decltype(lane)>(name); });
 }
 
+// The deferred drifts' catch-up (Simulation::catch_up_deferred): n steps at
+// once, in registers, equal n single free-flight steps and n rigid drifts
+// bit for bit, on every path, at every alignment and remainder (the batch
+// groups of eight and the single batches and lanes after them).
+template <class B>
+void check_n_steps(const char* arch) {
+  const double dt = 0.0019987;
+  for (std::size_t begin : {0u, 3u})
+    for (std::size_t end : {begin, begin + 5, begin + 8 * 8 + 9, std::size_t(777)})
+      for (std::int64_t n : {0, 1, 2, 37, 300}) {
+        auto x = random(1024, 21, 30.0), y = random(1024, 22, 30.0), z = random(1024, 23, 60.0);
+        auto vx = random(1024, 24, 1.2), vy = random(1024, 25, 1.2), vz = random(1024, 26, 1.2);
+        vx[begin] = 0.0, vy[begin] = -1e-300;  // a zero rate and a subnormal increment
+        auto x1 = x, y1 = y, z1 = z, zr = z, zr1 = z;
+        Ab2Slots once{}, many{};
+        once.x = x1.data(), once.y = y1.data(), once.z = z1.data();
+        many.x = x.data(), many.y = y.data(), many.z = z.data();
+        for (Ab2Slots* a : {&once, &many}) a->vx = vx.data(), a->vy = vy.data(), a->vz = vz.data();
+        for (std::int64_t k = 0; k < n; ++k) {
+          ab2_free_slots<double>(once, dt, begin, end);
+          ab2_drift<double>(zr1.data(), -1.0, dt, begin, end);
+        }
+        ab2_free_slots_n<B>(many, dt, begin, end, n);
+        ab2_drift_n<B>(zr.data(), nullptr, -1.0, dt, begin, end, n);
+        EXPECT_TRUE(same(x, x1) && same(y, y1) && same(z, z1))
+            << arch << " ab2_free_slots_n [" << begin << ", " << end << ") n = " << n;
+        EXPECT_TRUE(same(zr, zr1)) << arch << " ab2_drift_n [" << begin << ", " << end << ") n = " << n;
+        if (n > 0 && end > begin) EXPECT_FALSE(same(z, random(1024, 23, 60.0))) << "nothing moved";
+      }
+}
+
+TEST(Ab2, NStepsAtOnceEqualNStepsBitwise) {
+  for_each_path([](auto lane, const char* name) { check_n_steps<decltype(lane)>(name); });
+}
+
 // The SIMD shims the contact pass's touch test uses: packed positions
 // written W slots at a time and read back as pair differences, each lane the
 // scalar difference bit for bit (NaN, infinities and -0 included), comparison
